@@ -380,6 +380,26 @@ def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) 
 
 
 # ---------------------------------------------------------------------- build
+def as_config(config) -> "FmuConfig":
+    """An :class:`FmuConfig` from None (the paper case), a file path, a dict of sections or itself."""
+    if config is None:
+        return FmuConfig()
+    if isinstance(config, (str, os.PathLike)):
+        return FmuConfig.from_file(config)
+    if isinstance(config, dict):
+        return FmuConfig.from_dict(config)
+    if not isinstance(config, FmuConfig):
+        raise TypeError(f"config must be None, a path, a dict or an FmuConfig, not {type(config).__name__}")
+    return config
+
+
+def gear_description(gear: GearPair) -> str:
+    """The FMU's description of a gear set (both backends)."""
+    return (f"Helical gear pair z1={gear.z1}/z2={gear.z2}, m_n={gear.normal_module:g} m, "
+            f"beta={math.degrees(gear.helix_angle):.4g} deg: 6-DOF bending-torsion-axial "
+            "dynamics with friction-modulated mesh stiffness (gearmodel)")
+
+
 def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | None = None,
               runtime_sources: dict | None = None) -> Path:
     """Build ``<out_dir>/HelicalGearPair.fmu`` and return its path.
@@ -397,14 +417,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
-    if config is None:
-        config = FmuConfig()
-    elif isinstance(config, (str, os.PathLike)):
-        config = FmuConfig.from_file(config)
-    elif isinstance(config, dict):
-        config = FmuConfig.from_dict(config)
-    elif not isinstance(config, FmuConfig):
-        raise TypeError(f"config must be None, a path, a dict or an FmuConfig, not {type(config).__name__}")
+    config = as_config(config)
     gear = config.gear_pair()
     if table is None:
         table = mesh_table_for(config, cache_dir)
@@ -452,9 +465,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         package, slave_module = f"gearmodel_rt_{tag}", f"helicalgearpair_{tag}"
         info = {
             "model_name": MODEL_NAME,
-            "description": (f"Helical gear pair z1={gear.z1}/z2={gear.z2}, m_n={gear.normal_module:g} m, "
-                            f"beta={math.degrees(gear.helix_angle):.4g} deg: 6-DOF bending-torsion-axial "
-                            "dynamics with friction-modulated mesh stiffness (gearmodel)"),
+            "description": gear_description(gear),
             "version": gearmodel.__version__,
             "guid": "{" + str(uuid.UUID(hex=build_hash[:32])) + "}",
             "build_hash": build_hash,

@@ -1,0 +1,148 @@
+/* Small dense linear algebra for the native model units.
+ *
+ * dense_expm follows the numpy reference gearmodel.dynamics.expm step for step (same
+ * scaling rule, same Pade coefficients, same order of operations), so that the native
+ * and the numpy propagators agree to round-off.
+ *
+ * References: N. J. Higham, "The scaling and squaring method for the matrix
+ * exponential revisited", SIAM J. Matrix Anal. Appl. 26 (2005) 1179-1193 (theta_6 = 0.54,
+ * scaling to ||A/2^s||_1 <= 0.5); G. H. Golub, C. F. Van Loan, Matrix Computations,
+ * 4th ed., Johns Hopkins 2013, sections 3.4 (partial pivoting) and 8.5 (cyclic Jacobi). */
+#include "dense.h"
+
+#include <math.h>
+#include <string.h>
+
+static const double PADE6[7] = {1.0, 1.0 / 2, 5.0 / 44, 1.0 / 66, 1.0 / 792, 1.0 / 15840, 1.0 / 665280};
+
+void dense_matmul(int n, int m, int p, const double *a, const double *b, double *c) {
+    int i, j, k;
+    for (i = 0; i < n; i++)
+        for (j = 0; j < p; j++) {
+            double s = 0.0;
+            for (k = 0; k < m; k++) s += a[i * m + k] * b[k * p + j];
+            c[i * p + j] = s;
+        }
+}
+
+int dense_solve(int n, double *a, int m, double *b) {
+    int i, j, k;
+    if (n < 1 || n > DENSE_MAX || m < 1 || m > DENSE_MAX) return 1;
+    for (k = 0; k < n; k++) {
+        int piv = k;
+        double best = fabs(a[k * n + k]);
+        for (i = k + 1; i < n; i++)
+            if (fabs(a[i * n + k]) > best) {
+                best = fabs(a[i * n + k]);
+                piv = i;
+            }
+        if (!(best > 0.0)) return 1;
+        if (piv != k) {
+            for (j = 0; j < n; j++) {
+                double t = a[k * n + j];
+                a[k * n + j] = a[piv * n + j];
+                a[piv * n + j] = t;
+            }
+            for (j = 0; j < m; j++) {
+                double t = b[k * m + j];
+                b[k * m + j] = b[piv * m + j];
+                b[piv * m + j] = t;
+            }
+        }
+        for (i = k + 1; i < n; i++) {
+            double f = a[i * n + k] / a[k * n + k];
+            if (f == 0.0) continue;
+            for (j = k; j < n; j++) a[i * n + j] -= f * a[k * n + j];
+            for (j = 0; j < m; j++) b[i * m + j] -= f * b[k * m + j];
+        }
+    }
+    for (k = n - 1; k >= 0; k--)
+        for (j = 0; j < m; j++) {
+            double s = b[k * m + j];
+            for (i = k + 1; i < n; i++) s -= a[k * n + i] * b[i * m + j];
+            b[k * m + j] = s / a[k * n + k];
+        }
+    return 0;
+}
+
+int dense_expm(int n, const double *a, double *out) {
+    double x[DENSE_MAX * DENSE_MAX], xp[DENSE_MAX * DENSE_MAX], t[DENSE_MAX * DENSE_MAX];
+    double p[DENSE_MAX * DENSE_MAX], u[DENSE_MAX * DENSE_MAX], q[DENSE_MAX * DENSE_MAX];
+    double nrm = 0.0, scale;
+    int i, j, s = 0, nn = n * n;
+    if (n < 1 || n > DENSE_MAX) return 1;
+    for (j = 0; j < n; j++) {
+        double col = 0.0;
+        for (i = 0; i < n; i++) col += fabs(a[i * n + j]);
+        if (col > nrm) nrm = col;
+    }
+    if (!isfinite(nrm)) return 1;
+    if (nrm > 0.5) s = (int)ceil(log2(nrm / 0.5));
+    if (s < 0) s = 0;
+    if (s > 1000) return 1;
+    scale = pow(2.0, (double)s);
+    for (i = 0; i < nn; i++) x[i] = a[i] / scale;
+    memset(p, 0, sizeof(double) * (size_t)nn);
+    memset(u, 0, sizeof(double) * (size_t)nn);
+    memset(xp, 0, sizeof(double) * (size_t)nn);
+    for (i = 0; i < n; i++) {
+        p[i * n + i] = PADE6[0];
+        xp[i * n + i] = 1.0;
+    }
+    for (j = 1; j <= 6; j++) {
+        dense_matmul(n, n, n, xp, x, t);
+        memcpy(xp, t, sizeof(double) * (size_t)nn);
+        for (i = 0; i < nn; i++) {
+            if (j % 2) u[i] = u[i] + PADE6[j] * xp[i];
+            else p[i] = p[i] + PADE6[j] * xp[i];
+        }
+    }
+    for (i = 0; i < nn; i++) {
+        q[i] = p[i] - u[i];   /* denominator */
+        out[i] = p[i] + u[i]; /* numerator, overwritten by the solution */
+    }
+    if (dense_solve(n, q, n, out) != 0) return 1;
+    for (j = 0; j < s; j++) {
+        dense_matmul(n, n, n, out, out, t);
+        memcpy(out, t, sizeof(double) * (size_t)nn);
+    }
+    return 0;
+}
+
+double dense_sym_max_eigenvalue(int n, const double *a) {
+    double m[DENSE_MAX * DENSE_MAX], best;
+    int i, j, k, sweep;
+    if (n < 1 || n > DENSE_MAX) return NAN;
+    memcpy(m, a, sizeof(double) * (size_t)(n * n));
+    for (sweep = 0; sweep < 100; sweep++) {
+        double off = 0.0, diag = 0.0;
+        for (i = 0; i < n; i++) {
+            diag += m[i * n + i] * m[i * n + i];
+            for (j = i + 1; j < n; j++) off += m[i * n + j] * m[i * n + j];
+        }
+        if (off <= 1e-30 * diag || off == 0.0) break;
+        for (i = 0; i < n; i++)
+            for (j = i + 1; j < n; j++) {
+                double apq = m[i * n + j], theta, tt, c, s;
+                if (apq == 0.0) continue;
+                theta = (m[j * n + j] - m[i * n + i]) / (2.0 * apq);
+                tt = (theta >= 0 ? 1.0 : -1.0) / (fabs(theta) + sqrt(theta * theta + 1.0));
+                c = 1.0 / sqrt(tt * tt + 1.0);
+                s = tt * c;
+                for (k = 0; k < n; k++) {   /* columns i, j */
+                    double mki = m[k * n + i], mkj = m[k * n + j];
+                    m[k * n + i] = c * mki - s * mkj;
+                    m[k * n + j] = s * mki + c * mkj;
+                }
+                for (k = 0; k < n; k++) {   /* rows i, j */
+                    double mik = m[i * n + k], mjk = m[j * n + k];
+                    m[i * n + k] = c * mik - s * mjk;
+                    m[j * n + k] = s * mik + c * mjk;
+                }
+            }
+    }
+    best = m[0];
+    for (i = 1; i < n; i++)
+        if (m[i * n + i] > best) best = m[i * n + i];
+    return best;
+}

@@ -1,0 +1,23 @@
+/* Small dense matrices (row-major double arrays, n <= DENSE_MAX): the matrix
+ * exponential, a linear solve and the largest eigenvalue of a symmetric matrix, for
+ * the exponential integrators of the native model units. */
+#ifndef GEARMODEL_DENSE_H
+#define GEARMODEL_DENSE_H
+
+#define DENSE_MAX 32
+
+/* out = exp(a) (n x n) by scaling and squaring with the [6/6] Pade approximant. 0 on
+ * success, nonzero if n is out of range or the Pade denominator is singular. */
+int dense_expm(int n, const double *a, double *out);
+
+/* Solve a x = b in place (a: n x n, destroyed; b: n x m, overwritten by x) by Gaussian
+ * elimination with partial pivoting. 0 on success, nonzero if a is singular. */
+int dense_solve(int n, double *a, int m, double *b);
+
+/* The largest eigenvalue of the symmetric n x n matrix a (cyclic Jacobi rotations). */
+double dense_sym_max_eigenvalue(int n, const double *a);
+
+/* c (n x p) = a (n x m) b (m x p). */
+void dense_matmul(int n, int m, int p, const double *a, const double *b, double *c);
+
+#endif

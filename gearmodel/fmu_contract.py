@@ -1,0 +1,206 @@
+"""The FMU contract: the variables of every FMU the project builds, once.
+
+Each FMU (the gear pair and the drivetrain components) is declared here by its
+variables — name, causality, variability, unit, description, start value and value
+reference (the position in the list) — and the allowed range of each input and
+parameter. Both backends read it: the pythonfmu slaves register their variables from
+it, and the native (C) backend generates its variable table and its
+``modelDescription.xml`` from it (:mod:`gearmodel.fmu_native`), so the two FMUs of one
+model have the same variables, value references, units and descriptions.
+
+Ranges are the physical ones of the library's parameter types (for the gear pair
+:class:`gearmodel.dynamics.DynamicParameters`); a value outside makes
+``fmi2ExitInitializationMode`` fail (parameters) or ``fmi2DoStep`` discard (inputs).
+This module imports only the standard library: it is bundled into the pythonfmu FMUs.
+
+References
+----------
+.. [1] Modelica Association, Functional Mock-up Interface for Model Exchange and
+   Co-Simulation, version 2.0.4 (2022): sections 2.2.7 (ScalarVariable: causality,
+   variability, initial), 2.2.8 (ModelStructure), 4.2.4 (co-simulation state machine).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+INPUT, PARAMETER, OUTPUT = "input", "parameter", "output"
+INF = math.inf
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable (FMI 2.0 Real).
+
+    ``start`` is the start value (inputs and parameters; None: set by the build, e.g.
+    the gear pair's T2 from its mesh table); ``lo``/``hi`` the allowed range with
+    ``lo_open``/``hi_open`` telling whether the bounds themselves are excluded;
+    ``depends`` the inputs an output depends on directly (direct feedthrough).
+    """
+
+    name: str
+    causality: str
+    unit: str
+    description: str
+    start: float | None = None
+    lo: float = -INF
+    hi: float = INF
+    lo_open: bool = True
+    hi_open: bool = True
+    depends: tuple = ()
+
+    @property
+    def variability(self) -> str:
+        return "fixed" if self.causality == PARAMETER else "continuous"
+
+    def range_text(self) -> str:
+        lb = "(" if self.lo_open else "["
+        rb = ")" if self.hi_open else "]"
+        return f"{lb}{self.lo:g}, {self.hi:g}{rb} {self.unit}".rstrip()
+
+    def problem(self, value) -> str | None:
+        """None if ``value`` is allowed, else a message naming the variable, value and range."""
+        v = float(value)
+        bad = (not math.isfinite(v) or (v <= self.lo if self.lo_open else v < self.lo)
+               or (v >= self.hi if self.hi_open else v > self.hi))
+        if bad:
+            return f"{self.causality} {self.name}={v!r} is outside the allowed range {self.range_text()}"
+        return None
+
+
+@dataclass(frozen=True)
+class Contract:
+    """The variables of one FMU; the value reference of a variable is its index."""
+
+    model_name: str
+    description: str
+    variables: tuple
+
+    def by_causality(self, causality: str) -> tuple:
+        return tuple(v for v in self.variables if v.causality == causality)
+
+    @property
+    def inputs(self) -> tuple:
+        return self.by_causality(INPUT)
+
+    @property
+    def parameters(self) -> tuple:
+        return self.by_causality(PARAMETER)
+
+    @property
+    def outputs(self) -> tuple:
+        return self.by_causality(OUTPUT)
+
+    def value_reference(self, name: str) -> int:
+        for i, v in enumerate(self.variables):
+            if v.name == name:
+                return i
+        raise ValueError(f"{self.model_name} has no variable {name!r}")
+
+    def units(self) -> dict:
+        return {v.name: v.unit for v in self.variables}
+
+
+def _in(name, unit, desc, start=None, lo=-INF, hi=INF, **kw):
+    return Variable(name, INPUT, unit, desc, start, lo, hi, **kw)
+
+
+def _par(name, unit, desc, start=None, lo=-INF, hi=INF, **kw):
+    return Variable(name, PARAMETER, unit, desc, start, lo, hi, **kw)
+
+
+def _out(name, unit, desc, depends=()):
+    return Variable(name, OUTPUT, unit, desc, depends=tuple(depends))
+
+
+#: The gear pair. Starts of None come from the build (the gear set's table and blanks);
+#: the torque inputs' ranges are the build's limits (``[limits] torque_factor``).
+HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bending-torsion-axial dynamics", (
+    _in("T1", "N.m", "pinion drive torque (positive drives the pinion in its direction of rotation)"),
+    _in("T2", "N.m", "gear load torque (positive opposes the gear's rotation)"),
+    _par("mu", "1", "tooth friction coefficient (within the mesh table's range)", lo=0.0, lo_open=False),
+    _par("c_mesh", "N.s/m", "mesh damping along the tooth normal", lo=0.0, hi=1e8, lo_open=False),
+    _par("k_bearing", "N/m", "bearing stiffness (y and z, both gears)", lo=0.0, hi=1e13),
+    _par("c_bearing", "N.s/m", "bearing damping (y and z, both gears)", lo=0.0, hi=1e9, lo_open=False),
+    _par("m1", "kg", "pinion mass", lo=0.0, hi=1e5),
+    _par("m2", "kg", "gear mass", lo=0.0, hi=1e5),
+    _par("J1", "kg.m2", "pinion polar moment of inertia", lo=0.0, hi=1e4),
+    _par("J2", "kg.m2", "gear polar moment of inertia", lo=0.0, hi=1e4),
+    _par("omega1_start", "rad/s", "pinion speed at the start (static equilibrium under T1)",
+         lo=0.0, hi=1e5, lo_open=False),
+    _par("max_internal_step", "s", "largest internal integration step within one communication step",
+         lo=0.0, hi=1.0, hi_open=False),
+    _out("y1", "m", "pinion displacement along y (line-of-action direction)"),
+    _out("z1", "m", "pinion axial displacement z"),
+    _out("theta1", "rad", "pinion rotation angle"),
+    _out("y2", "m", "gear displacement along y"),
+    _out("z2", "m", "gear axial displacement z"),
+    _out("theta2", "rad", "gear rotation angle"),
+    _out("omega1", "rad/s", "pinion angular velocity"),
+    _out("omega2", "rad/s", "gear angular velocity"),
+    _out("F_mesh", "N", "dynamic mesh force along the tooth normal (compressive, >= 0)"),
+    _out("dte", "m", "dynamic transmission error (mesh approach) along the tooth normal"),
+    _out("k_mesh", "N/m", "friction-modulated mesh stiffness along the tooth normal at the current mesh phase"),
+    _out("y1_dot", "m/s", "pinion velocity along y (bearing force in y: k_bearing y1 + c_bearing y1_dot)"),
+    _out("z1_dot", "m/s", "pinion axial velocity"),
+    _out("y2_dot", "m/s", "gear velocity along y"),
+    _out("z2_dot", "m/s", "gear axial velocity"),
+    _out("friction_power", "W", "power dissipated by tooth friction, mu F (sum s N l / F omega1 - "
+         "sum s N (D - l) / F omega2)"),
+))
+
+#: Gear-pair outputs read from the library's state vector: name -> index in
+#: gearmodel.dynamics.STATE_NAMES; the other outputs come from mesh_output_values().
+GEAR_PAIR_STATE_OUTPUTS = {"y1": 0, "z1": 1, "theta1": 2, "y2": 3, "z2": 4, "theta2": 5, "omega1": 8,
+                           "omega2": 11, "y1_dot": 6, "z1_dot": 7, "y2_dot": 9, "z2_dot": 10}
+GEAR_PAIR_MESH_OUTPUTS = ("F_mesh", "dte", "k_mesh", "friction_power")
+#: FMU parameters passed to gearmodel.dynamics.DynamicParameters under the same names.
+GEAR_PAIR_DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2")
+
+INDUCTION_MOTOR = Contract("InductionMotor", "induction motor rotor on a Kloss torque-speed curve", (
+    _in("tau", "N.m", "torque of the coupling shaft on the rotor (positive brakes the motor)", 0.0,
+        -1e9, 1e9, lo_open=False, hi_open=False),
+    _par("J", "kg.m2", "rotor moment of inertia", 0.5, 0.0, 1e4),
+    _par("omega_sync", "rad/s", "mechanical synchronous speed (2 pi f_supply / pole pairs)", 32.0, 0.0, 1e4),
+    _par("T_breakdown", "N.m", "breakdown (maximum) torque of the Kloss curve", 2500.0, 0.0, 1e7),
+    _par("s_breakdown", "1", "breakdown slip of the Kloss curve", 0.1, 0.0, 1.0, hi_open=False),
+    _par("phi_start", "rad", "rotor angle at the start", 0.0, -1e9, 1e9),
+    _par("w_start", "rad/s", "rotor speed at the start", 31.33, -1e5, 1e5),
+    _par("max_internal_step", "s", "largest internal RK4 step within one communication step", 2e-5,
+         0.0, 1.0, hi_open=False),
+    _out("phi", "rad", "rotor angle"),
+    _out("w", "rad/s", "rotor speed"),
+    _out("tau_em", "N.m", "electromagnetic torque (Kloss curve at the rotor speed)"),
+    _out("P_em", "W", "mechanical power of the electromagnetic torque, tau_em * w"),
+))
+
+TORSIONAL_SPRING_DAMPER = Contract("TorsionalSpringDamper", "shaft or coupling as a torsional spring-damper", (
+    _in("phi_a", "rad", "angle of flange a (driving side)", 0.0, -1e12, 1e12),
+    _in("w_a", "rad/s", "speed of flange a", 0.0, -1e6, 1e6),
+    _in("phi_b", "rad", "angle of flange b (driven side)", 0.0, -1e12, 1e12),
+    _in("w_b", "rad/s", "speed of flange b", 0.0, -1e6, 1e6),
+    _par("k", "N.m/rad", "torsional stiffness", 2e4, 0.0, 1e10),
+    _par("d", "N.m.s/rad", "torsional damping", 10.0, 0.0, 1e8, lo_open=False),
+    _par("phi_rel0", "rad", "unstrained twist phi_a - phi_b", 0.0, -1e6, 1e6),
+    _out("tau", "N.m", "torque transmitted from flange a to flange b", ("phi_a", "w_a", "phi_b", "w_b")),
+    _out("P_loss", "W", "power dissipated by the damper, d (w_a - w_b)^2", ("w_a", "w_b")),
+))
+
+INERTIA_LOAD = Contract("InertiaLoad", "driven inertia with viscous and quadratic (pump/fan) load torque", (
+    _in("tau", "N.m", "torque of the coupling shaft on the load (positive drives it)", 0.0,
+        -1e9, 1e9, lo_open=False, hi_open=False),
+    _par("J", "kg.m2", "moment of inertia of the driven machine", 5.0, 0.0, 1e5),
+    _par("k_v", "N.m.s/rad", "viscous load coefficient", 0.0, 0.0, 1e7, lo_open=False),
+    _par("k_q", "N.m.s2/rad2", "quadratic (pump/fan) load coefficient", 36.0, 0.0, 1e7, lo_open=False),
+    _par("phi_start", "rad", "angle at the start", 0.0, -1e9, 1e9),
+    _par("w_start", "rad/s", "speed at the start", 9.5, -1e5, 1e5),
+    _par("max_internal_step", "s", "largest internal RK4 step within one communication step", 2e-5,
+         0.0, 1.0, hi_open=False),
+    _out("phi", "rad", "angle"),
+    _out("w", "rad/s", "speed"),
+    _out("tau_load", "N.m", "load torque of the driven machine, k_v w + k_q w |w|"),
+    _out("P_load", "W", "power absorbed by the driven machine, tau_load * w"),
+))
+
+#: Every FMU the project builds, by model name.
+CONTRACTS = {c.model_name: c for c in (HELICAL_GEAR_PAIR, INDUCTION_MOTOR, TORSIONAL_SPRING_DAMPER, INERTIA_LOAD)}

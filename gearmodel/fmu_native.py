@@ -1,0 +1,329 @@
+"""The native FMU backend: FMI 2.0 co-simulation FMUs compiled from C, no Python in the host.
+
+Builds an FMU from the project's C sources (``fmu_src/native``: the shared FMI glue
+``fmi2_glue.c`` and one model unit per FMU, in the way of the Modelica
+Reference-FMUs) and the FMU contract (:mod:`gearmodel.fmu_contract`): the contract
+gives the generated variable table ``fmu_config.c`` and the ``modelDescription.xml``,
+so the native FMU has the variables, value references, units and descriptions of the
+pythonfmu one. The shared library is compiled at build time with the C compiler on
+``PATH`` (``$CC`` honoured; ``-O3``, baseline x86-64 code, no fused multiply-add so that
+it agrees with the numpy reference to round-off) and links libc and libm only. The FMU
+carries its C sources (``sources/``, listed in the model description) for other
+platforms and importers, and a win64 binary where a MinGW-w64 cross compiler is
+installed.
+
+The gear pair's mesh table travels in ``resources/mesh_table.bin`` (:func:`write_native_table`),
+a little-endian binary that the C code reads with bounds checks and verifies against
+its SHA-256, which is compiled into the binary (and so into the GUID).
+
+References
+----------
+.. [1] Modelica Association, FMI 2.0.4 (2022): 2.2 (modelDescription.xml), 2.2.8
+   (ModelStructure), 4.3.1 (CoSimulation attributes, SourceFiles), 2.3 (FMU archive layout).
+.. [2] Modelica Association, Reference-FMUs (github.com/modelica/Reference-FMUs): one model
+   unit per FMU over shared FMI glue, the layout followed here.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import struct
+import subprocess
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+
+from .fmu_contract import CONTRACTS, INPUT, OUTPUT, PARAMETER, Contract
+
+NATIVE_DIR = Path(__file__).resolve().parent.parent / "fmu_src" / "native"
+if not NATIVE_DIR.is_dir():  # installed: fmu_src ships as gearmodel.fmu_src
+    NATIVE_DIR = Path(__file__).resolve().parent / "fmu_src" / "native"
+
+#: Sources shared by every native FMU.
+COMMON_SOURCES = ("fmi2_api.h", "model.h", "fmi2_glue.c", "sha256.h", "sha256.c", "dense.h", "dense.c")
+#: Model unit of each FMU.
+MODEL_SOURCES = {
+    "HelicalGearPair": "helical_gear_pair.c",
+    "InductionMotor": "induction_motor.c",
+    "TorsionalSpringDamper": "torsional_spring_damper.c",
+    "InertiaLoad": "inertia_load.c",
+}
+TABLE_FILE = "mesh_table.bin"
+TABLE_MAGIC = b"GMTABLE1"
+#: Compiler flags: C99, optimised, portable x86-64 (no -march), no FP contraction (no FMA):
+#: the C arithmetic then rounds like numpy's, and the library exports only the fmi2 symbols.
+CFLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-pedantic")
+WARNING_FLAGS = ("-Wall", "-Wextra", "-pedantic")
+MINGW = "x86_64-w64-mingw32-gcc"
+
+#: SI units of the contract's unit strings: (kg, m, s, rad) exponents for UnitDefinitions.
+BASE_UNITS = {
+    "1": {}, "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2}, "N.s/m": {"kg": 1, "s": -1},
+    "N/m": {"kg": 1, "s": -2}, "W": {"kg": 1, "m": 2, "s": -3}, "kg": {"kg": 1}, "kg.m2": {"kg": 1, "m": 2},
+    "m": {"m": 1}, "m/s": {"m": 1, "s": -1}, "rad": {"rad": 1}, "rad/s": {"rad": 1, "s": -1}, "s": {"s": 1},
+    "N.m/rad": {"kg": 1, "m": 2, "s": -2, "rad": -1}, "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.m.s2/rad2": {"kg": 1, "m": 2, "rad": -2},
+}
+
+
+class CompilerNotFound(RuntimeError):
+    """No C compiler on PATH (the native backend cannot be built here)."""
+
+
+def find_compiler() -> str | None:
+    """The C compiler: ``$CC`` if set (must exist), else ``cc``, ``gcc`` or ``clang`` on PATH."""
+    cc = os.environ.get("CC")
+    if cc:
+        return shutil.which(cc.split()[0]) and cc
+    for name in ("cc", "gcc", "clang"):
+        if shutil.which(name):
+            return name
+    return None
+
+
+def platform_folder() -> str:
+    import platform
+    import sys
+    machine = platform.machine().lower()
+    bits = "64" if sys.maxsize > 2 ** 32 else "32"
+    if sys.platform.startswith("linux"):
+        return "linux" + bits
+    if sys.platform == "darwin":
+        return "darwin" + bits
+    if sys.platform.startswith("win"):
+        return "win" + bits
+    raise RuntimeError(f"unsupported platform {sys.platform}/{machine}")
+
+
+# ---------------------------------------------------------------------- mesh table
+def native_table_bytes(table) -> bytes:
+    """The gear pair's mesh table in the native format (read by helical_gear_pair.c).
+
+    Layout (little-endian): b"GMTABLE1", u32 n_phase, u32 n_mu, f64 z1, base_radius1,
+    base_radius2, base_helix_angle, path_length, torque_nominal, f64 phase[n_phase],
+    f64 mu[n_mu], f64 k_mesh, fric_n, fric_l1, fric_l2 [n_mu][n_phase], then the SHA-256
+    of all preceding bytes.
+    """
+    sc = table.scalars
+    body = [TABLE_MAGIC, struct.pack("<II", table.phase.size, table.mu.size),
+            struct.pack("<6d", float(sc["z1"]), float(sc["base_radius1"]), float(sc["base_radius2"]),
+                        float(sc["base_helix_angle"]), float(sc["path_length"]), float(sc["torque_nominal"]))]
+    for a in (table.phase, table.mu, table.k_mesh, table.fric_n, table.fric_l1, table.fric_l2):
+        body.append(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    data = b"".join(body)
+    return data + hashlib.sha256(data).digest()
+
+
+# ---------------------------------------------------------------------- generated sources
+def _c_string(text: str) -> str:
+    return json.dumps(text)  # a valid C string literal for ASCII text
+
+
+def _c_double(v: float) -> str:
+    if v == float("inf"):
+        return "HUGE_VAL"
+    if v == float("-inf"):
+        return "-HUGE_VAL"
+    return repr(float(v))
+
+
+def config_source(contract: Contract, starts: dict, guid: str, resource_sha256: str = "",
+                  ranges: dict | None = None) -> str:
+    """``fmu_config.c``: the variable table of ``contract`` with the build's start values."""
+    ranges = ranges or {}
+    kinds = {INPUT: "VAR_INPUT", PARAMETER: "VAR_PARAMETER", OUTPUT: "VAR_OUTPUT"}
+    rows = []
+    for v in contract.variables:
+        start = 0.0 if v.causality == OUTPUT else float(starts[v.name] if v.name in starts else v.start)
+        lo, hi, lo_open, hi_open = ranges.get(v.name, (v.lo, v.hi, v.lo_open, v.hi_open))
+        rows.append(f"    {{{_c_string(v.name)}, {_c_string(v.unit)}, {kinds[v.causality]}, {_c_double(start)}, "
+                    f"{_c_double(lo)}, {_c_double(hi)}, {int(lo_open)}, {int(hi_open)}}},")
+    return "\n".join([
+        f"/* Generated by gearmodel.fmu_native from gearmodel/fmu_contract.py ({contract.model_name}); do not edit. */",
+        "#include <math.h>", "", '#include "model.h"', "",
+        f"const char fmu_model_name[] = {_c_string(contract.model_name)};",
+        f"const char fmu_guid[] = {_c_string(guid)};",
+        f"const char fmu_resource_sha256[] = {_c_string(resource_sha256)};",
+        "const FmuVariable fmu_variables[] = {", *rows, "};",
+        f"const size_t fmu_n_variables = {len(contract.variables)};", ""])
+
+
+def model_description(contract: Contract, starts: dict, guid: str, description: str, version: str,
+                      sources: list, experiment: dict | None = None) -> str:
+    """``modelDescription.xml`` of the native FMU from the contract."""
+    units = sorted({v.unit for v in contract.variables})
+    lines = ['<?xml version="1.0" encoding="UTF-8"?>',
+             f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(contract.model_name)} guid={quoteattr(guid)} '
+             f'description={quoteattr(description)} version={quoteattr(version)} generationTool="gearmodel native '
+             f'backend" variableNamingConvention="structured" numberOfEventIndicators="0">',
+             f'  <CoSimulation modelIdentifier={quoteattr(contract.model_name)} needsExecutionTool="false" '
+             'canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" '
+             'maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" '
+             'canNotUseMemoryManagementFunctions="false" canGetAndSetFMUstate="true" canSerializeFMUstate="true" '
+             'providesDirectionalDerivative="false">',
+             '    <SourceFiles>', *[f'      <File name={quoteattr(s)}/>' for s in sources if s.endswith(".c")],
+             '    </SourceFiles>', '  </CoSimulation>', '  <UnitDefinitions>']
+    for u in units:
+        base = BASE_UNITS[u]
+        attrs = " ".join(f'{k}="{e}"' for k, e in base.items())
+        lines.append(f'    <Unit name={quoteattr(u)}>' + (f'<BaseUnit {attrs}/>' if attrs else '') + '</Unit>')
+    lines += ['  </UnitDefinitions>', '  <LogCategories>',
+              '    <Category name="logStatusWarning" description="Log messages with fmi2Warning status."/>',
+              '    <Category name="logStatusDiscard" description="Log messages with fmi2Discard status."/>',
+              '    <Category name="logStatusError" description="Log messages with fmi2Error status."/>',
+              '    <Category name="logStatusFatal" description="Log messages with fmi2Fatal status."/>',
+              '    <Category name="logAll" description="Log all messages."/>', '  </LogCategories>']
+    if experiment:
+        lines.append('  <DefaultExperiment ' + " ".join(f'{k}="{float(v)!r}"' for k, v in experiment.items()) + '/>')
+    lines.append('  <ModelVariables>')
+    index = {}
+    for vr, v in enumerate(contract.variables):
+        index[v.name] = vr + 1
+        if v.causality == OUTPUT:
+            attrs, real = 'causality="output" variability="continuous" initial="calculated"', f'unit={quoteattr(v.unit)}'
+        else:
+            start = float(starts[v.name] if v.name in starts else v.start)
+            kind = 'causality="input" variability="continuous"' if v.causality == INPUT else \
+                'causality="parameter" variability="fixed" initial="exact"'
+            attrs, real = kind, f'start="{start!r}" unit={quoteattr(v.unit)}'
+        lines += [f'    <ScalarVariable name={quoteattr(v.name)} valueReference="{vr}" '
+                  f'description={quoteattr(v.description)} {attrs}>', f'      <Real {real}/>', '    </ScalarVariable>']
+    lines += ['  </ModelVariables>', '  <ModelStructure>', '    <Outputs>']
+    inputs_and_params = [v.name for v in contract.variables if v.causality != OUTPUT]
+    for v in contract.outputs:
+        deps = " ".join(str(index[d]) for d in v.depends)
+        lines.append(f'      <Unknown index="{index[v.name]}" dependencies="{deps}"/>')
+    lines += ['    </Outputs>', '    <InitialUnknowns>']
+    for v in contract.outputs:
+        deps = " ".join(str(index[d]) for d in inputs_and_params)
+        lines.append(f'      <Unknown index="{index[v.name]}" dependencies="{deps}"/>')
+    lines += ['    </InitialUnknowns>', '  </ModelStructure>', '</fmiModelDescription>', '']
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------------- compile and package
+def compile_library(model_name: str, src_dir: Path, out: Path, cc: str | None = None, extra_flags=(),
+                    target: str = "native") -> Path:
+    """Compile the FMU's shared library from ``src_dir`` into ``out``; return ``out``."""
+    unit = MODEL_SOURCES[model_name]
+    sources = [str(src_dir / n) for n in ("fmi2_glue.c", "sha256.c", "dense.c", unit, "fmu_config.c")]
+    if target == "win64":
+        cmd = [MINGW, "-shared", *[f for f in CFLAGS if f not in ("-fPIC", "-fvisibility=hidden")],
+               "-o", str(out), *sources, "-lm"]
+    else:
+        cc = cc or find_compiler()
+        if cc is None:
+            raise CompilerNotFound("no C compiler found (set CC or install cc); build with --backend pythonfmu")
+        cmd = [*cc.split(), "-shared", *CFLAGS, *extra_flags, "-o", str(out), *sources, "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0 or proc.stderr.strip():
+        raise RuntimeError(f"compiling the native {model_name} FMU failed or warned:\n{' '.join(cmd)}\n{proc.stderr}")
+    return out
+
+
+def package_fmu(contract: Contract, starts: dict, guid: str, description: str, version: str, out_dir,
+                resources: dict | None = None, resource_sha256: str = "", ranges: dict | None = None,
+                experiment: dict | None = None, cc: str | None = None) -> Path:
+    """Generate, compile and zip ``<out_dir>/<model>.fmu``; return its path.
+
+    ``resources`` maps file names in ``resources/`` to their bytes.
+    """
+    name = contract.model_name
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="gearmodel_native_") as tmp:
+        stage = Path(tmp)
+        src = stage / "sources"
+        src.mkdir()
+        for f in (*COMMON_SOURCES, MODEL_SOURCES[name]):
+            shutil.copyfile(NATIVE_DIR / f, src / f)
+        (src / "fmu_config.c").write_text(config_source(contract, starts, guid, resource_sha256, ranges),
+                                          encoding="utf-8")
+        source_names = sorted(p.name for p in src.iterdir())
+        binaries = {f"binaries/{platform_folder()}/{name}.so" if not platform_folder().startswith("win")
+                    else f"binaries/{platform_folder()}/{name}.dll": compile_library(name, src, stage / "lib", cc)}
+        if shutil.which(MINGW):
+            binaries[f"binaries/win64/{name}.dll"] = compile_library(name, src, stage / "lib.dll", target="win64")
+        md = model_description(contract, starts, guid, description, version,
+                               ["fmi2_glue.c", "sha256.c", "dense.c", MODEL_SOURCES[name], "fmu_config.c"],
+                               experiment)
+        tmp_fmu = out_dir / f".{name}.{os.getpid()}.native.fmu"
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", md)
+            for arc, path in binaries.items():
+                z.write(path, arc)
+            for f in source_names:
+                z.write(src / f, f"sources/{f}")
+            for f, data in (resources or {}).items():
+                z.writestr(f"resources/{f}", data)
+        final = out_dir / f"{name}.fmu"
+        os.replace(tmp_fmu, final)
+    return final
+
+
+def source_hash(model_name: str) -> str:
+    """SHA-256 over the C sources of one native FMU (enters its GUID)."""
+    h = hashlib.sha256()
+    for f in (*COMMON_SOURCES, MODEL_SOURCES[model_name]):
+        h.update(f.encode())
+        h.update((NATIVE_DIR / f).read_bytes())
+    h.update(" ".join(CFLAGS).encode())
+    return h.hexdigest()
+
+
+def guid_of(*parts) -> str:
+    digest = hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+    return "{" + str(uuid.UUID(hex=digest[:32])) + "}"
+
+
+def build_component_fmu(model: str, out_dir, cc: str | None = None) -> Path:
+    """A native drivetrain component FMU (contract defaults as start values)."""
+    from . import __version__
+    contract = CONTRACTS[model]
+    guid = guid_of("native", model, source_hash(model), [(v.name, v.start) for v in contract.variables])
+    return package_fmu(contract, {}, guid, f"{contract.description} (gearmodel, native)", __version__, out_dir,
+                       cc=cc)
+
+
+def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: str | None = None) -> Path:
+    """The native ``HelicalGearPair.fmu`` of a gear set (same configuration and defaults
+    as the pythonfmu build, :func:`gearmodel.fmu_build.build_fmu`)."""
+    from . import __version__, dynamics, mesh_table
+    from . import fmu_build as fb
+    from .fmu_contract import HELICAL_GEAR_PAIR as contract
+
+    config = fb.as_config(config)
+    gear = config.gear_pair()
+    if table is None:
+        table = fb.mesh_table_for(config, cache_dir)
+    if find_compiler() is None:
+        raise CompilerNotFound("no C compiler found (set CC or install cc); build with --backend pythonfmu")
+    with tempfile.TemporaryDirectory(prefix="gearpair_native_") as tmp:
+        npz = Path(tmp) / "table.npz"
+        mesh_table.save_table(table, npz)
+        parameters, inputs = fb._fmu_defaults((mesh_table, dynamics), npz, gear, config)
+    data = native_table_bytes(table)
+    table_sha = hashlib.sha256(data[:-32]).hexdigest()
+    factor = float(config.limits.get("torque_factor", fb.DEFAULT_TORQUE_FACTOR))
+    nominal = float(table.scalars["torque_nominal"])
+    ratio = float(table.scalars["base_radius2"]) / float(table.scalars["base_radius1"])
+    limits = {"T1": factor * nominal, "T2": factor * nominal * ratio}
+    experiment = {**fb.DEFAULT_EXPERIMENT, **{k: float(v) for k, v in config.experiment.items()}}
+    starts = {**parameters, **inputs}
+    guid = guid_of("native", source_hash(contract.model_name), table_sha, starts, limits, experiment)
+    info = {"model_name": contract.model_name, "backend": "native", "version": __version__, "guid": guid,
+            "table_file": TABLE_FILE, "table_sha256": table_sha, "table_hash": table.content_hash,
+            "gear": gear.to_dict(), "table_options": table.options, "parameters": parameters, "inputs": inputs,
+            "torque_limit": limits}
+    return package_fmu(
+        contract, starts, guid, fb.gear_description(gear), __version__, out_dir,
+        resources={TABLE_FILE: data, "gearpair_build.json": json.dumps(info, indent=1, sort_keys=True).encode()},
+        resource_sha256=table_sha, ranges={k: (-v, v, False, False) for k, v in limits.items()},
+        experiment={"startTime": experiment["start_time"], "stopTime": experiment["stop_time"],
+                    "stepSize": experiment["step_size"]}, cc=cc)
