@@ -21,8 +21,10 @@ Parts:
 2. a fine scan n = 16 ... 100 (every integer), with an alias indicator (below);
 3. an off-grid probe: communication step = h itself (one sub-step per call), 0.2 s, so that
    h can change by 0.3 % (50 vs 50.17 us) - not possible at a 1 ms grid;
-4. robustness: the same runs at pinion speeds 0.95 ... 1.05 x nominal (0.5 s each); a
-   0.34 % speed change shifts h / (table interval) as much as 50 -> 50.17 us does;
+4. robustness: the same runs at pinion speeds 0.90, 0.91, ..., 1.10 x nominal and
+   1 -+ 0.34 % (0.3 s each, own static equilibrium and reference); a 0.34 % speed change
+   shifts h / (table interval) as much as 50 -> 50.17 us does, and moves the folded
+   harmonics (below) by more than the mesh mode's bandwidth;
 5. a smoother table: the 256-phase rows resampled to 4096 phases by a periodic cubic
    spline (same k(phase) to < 0.1 %, 16x smaller slope jumps at the table nodes).
 
@@ -61,15 +63,15 @@ T1 = 1000.0
 OMEGA1 = 31.56
 DT = 1e-3
 HORIZON = 1.0           # s, main runs
-HORIZON_SPEED = 0.5     # s, robustness runs at other speeds
+HORIZON_SPEED = 0.3     # s, robustness runs at other speeds
 HORIZON_PROBE = 0.2     # s, off-grid probe
 THRESHOLD = 0.1         # % of the DTE fluctuation RMS
 CANDIDATES = (16, 18, 20, 22, 24, 26, 28, 30, 32, 36, 40, 48, 60, 80)
 OFF_VALUES = (50e-6, 50.17e-6, 47.6e-6, 25e-6)
 FINE = tuple(range(16, 101))
 FLOOR = (160, 320)
-SPEEDS = (0.95, 0.98, 0.9966, 1.0034, 1.02, 1.05)
-SPEED_N = (20, 24, 28, 32, 36, 40, 42, 44, 46, 48, 50, 52, 56, 60, 64, 72, 80)
+SPEEDS = tuple(round(0.90 + 0.01 * i, 2) for i in range(21) if i != 10) + (0.9966, 1.0034)
+SPEED_N = (20, 24, 28, 32, 36, 40, 44, 48, 52, 56, 60, 64, 68, 72, 76, 80, 96)
 SMOOTH_FACTOR = 16
 SMOOTH_N = (20, 21, 22, 24, 26, 28, 30, 32, 36, 40, 44, 46, 48, 60, 80, 320)
 
@@ -292,15 +294,23 @@ def main():
                            "rms_err_pct": rm, "band_share_1p5_3p5kHz": bs})
 
     # ---------------------------------------------------------------- 4. speeds
-    print(f"\n4. robustness: max error % over {HORIZON_SPEED} s at pinion speed factor s "
-          "(1 ms grid, same n)")
-    print(f"{'n':>4} {'h/dTab':>7} " + " ".join(f"{s:>7}" for s in (1.0,) + SPEEDS) + f" {'worst':>7}")
+    print(f"\n4. robustness: max error % over {HORIZON_SPEED} s (1 ms grid, same n) at {len(SPEEDS)} pinion "
+          f"speeds s x {OMEGA1} rad/s, s = {min(SPEEDS)} ... {max(SPEEDS)}, plus the nominal run (1 s)")
+    print(f"{'n':>4} {'h [us]':>8} {'h/dTab':>7} {'nominal':>8} {'worst':>7} {'at s':>7} {'median':>7} "
+          f"{'# > 0.1 %':>10}")
     speed_rows = []
     for n in SPEED_N:
-        vals = [res_main[n][0]] + [errors(d_speed[s][n], refs[f"speed{s}"])[0] for s in SPEEDS]
-        print(f"{n:>4} {DT / n / interval:7.4f} " + " ".join(f"{v:7.4f}" for v in vals) + f" {max(vals):7.4f}")
-        speed_rows.append({"n": n, "err_pct_by_speed": dict(zip(("1.0",) + tuple(map(str, SPEEDS)), vals)),
-                           "worst_pct": max(vals)})
+        by = {s: errors(d_speed[s][n], refs[f"speed{s}"])[0] for s in SPEEDS}
+        vals = [res_main[n][0]] + list(by.values())
+        s_w = max(by, key=by.get)
+        wv = max(vals)
+        at = "1.0" if wv == res_main[n][0] else f"{s_w:g}"
+        nbad = sum(v > THRESHOLD for v in vals)
+        print(f"{n:>4} {DT / n * 1e6:8.3f} {DT / n / interval:7.4f} {res_main[n][0]:8.4f} {wv:7.4f} {at:>7} "
+              f"{float(np.median(vals)):7.4f} {nbad:>5}/{len(vals)}")
+        speed_rows.append({"n": n, "err_pct_nominal": res_main[n][0],
+                           "err_pct_by_speed": {f"{s:g}": v for s, v in by.items()},
+                           "worst_pct": wv, "median_pct": float(np.median(vals)), "n_above_threshold": nbad})
     worst = {r["n"]: r["worst_pct"] for r in speed_rows}
 
     # ---------------------------------------------------------------- 5. smooth table

@@ -92,10 +92,11 @@ def _print_report(s, out):
 
 def _cmd_build_fmu(args):
     from .fmu_build import FmuConfigError, build_fmu
+    from .fmu_native import CompilerNotFound
 
     try:
-        path = build_fmu(config=args.config, out_dir=args.out, cache_dir=args.cache)
-    except FmuConfigError as exc:
+        path = build_fmu(config=args.config, out_dir=args.out, cache_dir=args.cache, backend=args.backend)
+    except (FmuConfigError, CompilerNotFound) as exc:
         raise _UsageError(" ".join(str(exc).split())) from None
     except OSError as exc:
         raise _UsageError(str(exc)) from None
@@ -179,6 +180,9 @@ def build_parser():
     p.add_argument("--out", metavar="DIR", default="dist", help="output directory (default dist/)")
     p.add_argument("--cache", metavar="DIR", default=None,
                    help="mesh-table cache directory (default $GEARMODEL_CACHE or ~/.cache/gearmodel)")
+    from .fmu_build import add_backend_option
+
+    add_backend_option(p)
     p.set_defaults(func=_cmd_build_fmu)
     return parser
 

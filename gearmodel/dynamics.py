@@ -773,10 +773,28 @@ def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -
 
     h <= pm.h_max = min(two table intervals at the nominal speed, 1 / (2 pi f_max)),
     f_max the highest natural frequency of the linear part, and h <= max_step.
+    h is dt / n rounded to 12 significant digits: communication steps that differ only in
+    their last bits (as importers form them, t_{n+1} - t_n) take the very same internal
+    step, so they neither rebuild the propagator nor change the result; the n sub-steps
+    then cover dt to 5e-13 relative.
     """
     lim = pm.h_max if max_step is None else min(pm.h_max, float(max_step))
     n = max(1, int(math.ceil(dt / lim * (1.0 - 1e-12))))
-    return n, dt / n
+    return n, float(f"{dt / n:.12g}")
+
+
+#: The FMU's default internal step in table intervals at its nominal speed. With 1 ms
+#: communication steps and a prescribed load torque, the DTE error against the DOP853
+#: reference stays below 0.1 % of the DTE fluctuation RMS at every speed within +-10 % of
+#: the nominal one (0.083 % worst; two table intervals: 1.15 %, a resonance of the sub-step
+#: rate's aliases of the table harmonics with the mesh mode; benchmarks/study_internal_step.py).
+FMU_STEP_TABLE_INTERVALS = 1.0 / 1.5
+
+
+def fmu_internal_step(pm: PreparedModel) -> float:
+    """The FMUs' default ``max_internal_step`` [s]: FMU_STEP_TABLE_INTERVALS table intervals
+    at the nominal speed params.omega1, and at most :attr:`PreparedModel.h_max`."""
+    return min(pm.h_max, FMU_STEP_TABLE_INTERVALS * pm.pitch / pm.params.omega1 / pm.n_phase)
 
 
 def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None):

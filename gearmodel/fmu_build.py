@@ -344,7 +344,7 @@ def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) 
     """Start values of the parameters and inputs: the bundled library's defaults, then the config.
 
     J1, J2 from the gear blanks (``DynamicParameters.from_gear``); max_internal_step the
-    library's own step limit for these parameters (``prepare(...).h_max``); T1 the table's
+    library's accurate FMU step for these parameters (``dynamics.fmu_internal_step``); T1 the table's
     nominal torque and T2 the library's phase-averaged quasi-static load torque for it
     (``mean_load_torque``), so that the defaults run at a steady operating point.
     """
@@ -362,7 +362,7 @@ def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) 
         raise FmuConfigError(f"{config.source}: [parameters] {exc}") from None
     values = {name: float(getattr(params, name)) for name in DYNAMIC_PARAMETERS}
     values["omega1_start"] = omega1
-    values["max_internal_step"] = float(model.h_max)
+    values["max_internal_step"] = float(dynamics.fmu_internal_step(model))
     values.update(given)
     t1 = float(config.inputs.get("T1", table.scalars["torque_nominal"]))
     inputs = {"T1": t1, "T2": float(config.inputs.get("T2", dynamics.mean_load_torque(model, t1)))}
@@ -400,9 +400,28 @@ def gear_description(gear: GearPair) -> str:
             "dynamics with friction-modulated mesh stiffness (gearmodel)")
 
 
+BACKENDS = ("auto", "native", "pythonfmu")
+
+
+def resolve_backend(backend: str) -> str:
+    """``native`` or ``pythonfmu``: ``auto`` is native where a C compiler is found."""
+    from .fmu_native import find_compiler
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not one of {', '.join(BACKENDS)}")
+    if backend == "auto":
+        return "native" if find_compiler() else "pythonfmu"
+    return backend
+
+
 def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | None = None,
-              runtime_sources: dict | None = None) -> Path:
+              runtime_sources: dict | None = None, backend: str = "auto") -> Path:
     """Build ``<out_dir>/HelicalGearPair.fmu`` and return its path.
+
+    ``backend``: ``native`` (C, :mod:`gearmodel.fmu_native`: no Python in the host),
+    ``pythonfmu`` (the slave runs in the host's Python with numpy) or ``auto`` (native
+    where a C compiler is found, else pythonfmu). Both have the same variables, value
+    references, units, descriptions and start values (:mod:`gearmodel.fmu_contract`).
 
     Parameters
     ----------
@@ -414,6 +433,11 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     runtime_sources : ``{"mesh_table": path, "dynamics": path}`` to bundle other versions
         of the runtime modules (default: this package's).
     """
+    if resolve_backend(backend) == "native":
+        if runtime_sources:
+            raise ValueError("runtime_sources apply to the pythonfmu backend only")
+        from .fmu_native import build_gear_pair_fmu
+        return build_gear_pair_fmu(config, out_dir, cache_dir, table)
     from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
@@ -518,6 +542,14 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     return final
 
 
+def add_backend_option(parser) -> None:
+    """The ``--backend`` option of every command that builds the gear-pair FMU."""
+    parser.add_argument("--backend", choices=BACKENDS, default="auto",
+                        help="FMU backend: native (C, compiled here with $CC or cc; no Python needed in the "
+                             "host, >100x real time), pythonfmu (runs in the host's Python with numpy), or auto "
+                             "(default: native where a C compiler is found, else pythonfmu)")
+
+
 def main(argv=None) -> int:
     """``build_fmu.py`` / ``gearmodel build-fmu`` command line; returns the exit code."""
     import argparse
@@ -534,17 +566,19 @@ def main(argv=None) -> int:
                 "(default: the paper's z=31/102, m_n=4.5e-3 m, beta=28.34 deg, b=0.04 m); [table] torque "
                 "(nominal T1, default 1000 N m) and MeshOptions fields; [parameters] mu, c_mesh [N s/m], "
                 "k_bearing [N/m], c_bearing [N s/m], m1, m2 [kg], J1, J2 [kg m2], omega1_start "
-                "(default 31.56 rad/s = P/T1), max_internal_step [s] (default: the library's limit); [inputs] T1, T2 [N m]; "
+                "(default 31.56 rad/s = P/T1), max_internal_step [s] (default: 2/3 of a table interval at omega1_start); [inputs] T1, T2 [N m]; "
                 "[experiment] start_time, stop_time, step_size [s] (default 0, 0.1, 1e-3); "
                 f"[limits] torque_factor (default {DEFAULT_TORQUE_FACTOR:g}). See README.md, \"The FMU\"."))
     parser.add_argument("--config", metavar="FILE", help="TOML or JSON gear-set configuration (default: the paper case)")
     parser.add_argument("--out", metavar="DIR", default="dist", help="output directory (default: dist)")
     parser.add_argument("--cache", metavar="DIR", default=None,
                         help="mesh-table cache directory (default: $GEARMODEL_CACHE or ~/.cache/gearmodel)")
+    add_backend_option(parser)
     args = parser.parse_args(argv)
+    from .fmu_native import CompilerNotFound
     try:
-        path = build_fmu(config=args.config, out_dir=args.out, cache_dir=args.cache)
-    except (FmuConfigError, ValueError, OSError) as exc:
+        path = build_fmu(config=args.config, out_dir=args.out, cache_dir=args.cache, backend=args.backend)
+    except (FmuConfigError, ValueError, OSError, CompilerNotFound) as exc:
         msg = " ".join(str(exc).split())
         print(f"build_fmu: error: {msg}", file=sys.stderr)
         return 2

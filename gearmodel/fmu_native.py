@@ -308,6 +308,7 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
         npz = Path(tmp) / "table.npz"
         mesh_table.save_table(table, npz)
         parameters, inputs = fb._fmu_defaults((mesh_table, dynamics), npz, gear, config)
+        npz_bytes = npz.read_bytes()
     data = native_table_bytes(table)
     table_sha = hashlib.sha256(data[:-32]).hexdigest()
     factor = float(config.limits.get("torque_factor", fb.DEFAULT_TORQUE_FACTOR))
@@ -318,12 +319,13 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
     starts = {**parameters, **inputs}
     guid = guid_of("native", source_hash(contract.model_name), table_sha, starts, limits, experiment)
     info = {"model_name": contract.model_name, "backend": "native", "version": __version__, "guid": guid,
-            "table_file": TABLE_FILE, "table_sha256": table_sha, "table_hash": table.content_hash,
+            "table_file": fb.TABLE_FILE, "table_hash": table.content_hash,
+            "native_table_file": TABLE_FILE, "native_table_sha256": table_sha,
             "gear": gear.to_dict(), "table_options": table.options, "parameters": parameters, "inputs": inputs,
             "torque_limit": limits}
     return package_fmu(
         contract, starts, guid, fb.gear_description(gear), __version__, out_dir,
-        resources={TABLE_FILE: data, "gearpair_build.json": json.dumps(info, indent=1, sort_keys=True).encode()},
+        resources={TABLE_FILE: data, fb.TABLE_FILE: npz_bytes, fb.BUILD_INFO_FILE: json.dumps(info, indent=1, sort_keys=True).encode()},
         resource_sha256=table_sha, ranges={k: (-v, v, False, False) for k, v in limits.items()},
         experiment={"startTime": experiment["start_time"], "stopTime": experiment["stop_time"],
                     "stepSize": experiment["step_size"]}, cc=cc)

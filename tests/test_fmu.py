@@ -74,7 +74,7 @@ def cache(tmp_path_factory):
 @pytest.fixture(scope="session")
 def paper(tmp_path_factory, cache) -> Built:
     tmp = tmp_path_factory.mktemp("fmu_paper")
-    return _built(build_fmu(out_dir=tmp / "dist", cache_dir=cache), None, cache, tmp)
+    return _built(build_fmu(out_dir=tmp / "dist", cache_dir=cache, backend="pythonfmu"), None, cache, tmp)
 
 
 @pytest.fixture(scope="session")
@@ -84,7 +84,7 @@ def other(tmp_path_factory, cache) -> Built:
     cfg = tmp / "other.json"
     cfg.write_text(json.dumps(OTHER_CONFIG))
     run = subprocess.run([sys.executable, str(REPO / "build_fmu.py"), "--config", str(cfg),
-                          "--out", str(tmp / "dist"), "--cache", str(cache)],
+                          "--out", str(tmp / "dist"), "--cache", str(cache), "--backend", "pythonfmu"],
                          capture_output=True, text=True, cwd=tmp)
     assert run.returncode == 0, run.stderr
     path = Path(run.stdout.strip())
@@ -231,13 +231,15 @@ def test_model_description_units_descriptions_structure(paper):
 
 def test_guid_tracks_table_and_code(paper, cache, tmp_path):
     guid = paper.md.guid
-    again = build_fmu(out_dir=tmp_path / "same", cache_dir=cache)
+    again = build_fmu(out_dir=tmp_path / "same", cache_dir=cache, backend="pythonfmu")
     assert read_model_description(str(again)).guid == guid          # reproducible
     changed = tmp_path / "dynamics.py"
     changed.write_text(Path(dynamics.__file__).read_text() + "\n# a code change\n")
-    code = build_fmu(out_dir=tmp_path / "code", cache_dir=cache, runtime_sources={"dynamics": changed})
+    code = build_fmu(out_dir=tmp_path / "code", cache_dir=cache, runtime_sources={"dynamics": changed},
+                     backend="pythonfmu")
     assert read_model_description(str(code)).guid != guid
-    table = build_fmu({"table": {"n_phase": 128}}, out_dir=tmp_path / "table", cache_dir=cache)
+    table = build_fmu({"table": {"n_phase": 128}}, out_dir=tmp_path / "table", cache_dir=cache,
+                      backend="pythonfmu")
     assert read_model_description(str(table)).guid not in (guid, read_model_description(str(code)).guid)
 
 

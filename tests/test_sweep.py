@@ -28,7 +28,7 @@ ENV = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTH
 @pytest.fixture(scope="session")
 def fmu(tmp_path_factory):
     out = tmp_path_factory.mktemp("sweep_fmu")
-    return build_fmu({"table": {"n_phase": 64, "n_slices": 16}}, out_dir=out, cache_dir=out / "cache")
+    return build_fmu({"table": {"n_phase": 64, "n_slices": 16}}, out_dir=out, cache_dir=out / "cache", backend="pythonfmu")
 
 
 def _cli(*args, **kw):

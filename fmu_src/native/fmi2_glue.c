@@ -466,7 +466,10 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     in->init_stale = 1;
     /* Outputs with direct feedthrough follow the inputs at once (the values array stays
      * consistent with the state, which fmi2GetFMUstate relies on). */
-    if (in->machine == ST_STEP_COMPLETE && in->initialized) model_outputs(in->model, in->values, in->x, in->values);
+    if (in->machine == ST_STEP_COMPLETE && in->initialized) {
+        char msg[MSG_LEN];
+        if (ensure_prepared(in, in->fixed, msg, sizeof msg) == 0) model_outputs(in->model, in->values, in->x, in->values);
+    }
     return fmi2OK;
 }
 

@@ -26,6 +26,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 #include "dense.h"
@@ -40,6 +41,8 @@ enum {
 };
 
 enum { NX = 13, NU = 7, NBUF = 24, NOUT = 36, B_U = 13, B_U3 = 17, B_C = 21, B_Y = 24, B_S2 = 28, B_S3 = 32 };
+/* Compact rows of the fused step: 0..12 (x_{n+1}) and 24..35, padded to an even count. */
+enum { NROW = 26 };
 #define N_CACHE 4
 #define TABLE_MAGIC "GMTABLE1"
 #define TABLE_FILE "mesh_table.bin"
@@ -55,6 +58,10 @@ static const double MU_LIMIT = 0.5;
 typedef struct {
     double h;
     double step[NOUT * NBUF], init[NOUT * NBUF];
+    /* The rows of `step` that are not zero or copies (x_{n+1} and the 12 stage/output
+     * values), transposed over the varying columns, for a product over contiguous rows. */
+    double step_t[B_C * NROW];
+    double bias_rows[3 * NROW];   /* the same rows' columns of the constant inputs */
     double h2[16], h31[16], h32[16];
 } Propagator;
 
@@ -70,6 +77,7 @@ struct Model {
     int uniform;
     double g[6], mass[6], k_lin[36], c_lin[36];
     double *kv, *kd, *nv, *nd, *av, *ad, *bv, *bd;   /* rows at mu and their forward differences */
+    double *seg;   /* the same, interleaved per phase interval (one cache line per lookup) */
     Propagator cache[N_CACHE];
     int n_cached, next_slot;
 };
@@ -229,7 +237,7 @@ Model *model_new(const char *resource_dir, const ModelAllocator *alloc, char *ms
         model_free(m);
         return NULL;
     }
-    m->kv = (double *)alloc->calloc_fn(8 * (size_t)m->n_phase, sizeof(double));
+    m->kv = (double *)alloc->calloc_fn(16 * (size_t)m->n_phase, sizeof(double));
     if (m->kv == NULL) {
         snprintf(msg, msg_len, "out of memory");
         model_free(m);
@@ -237,6 +245,7 @@ Model *model_new(const char *resource_dir, const ModelAllocator *alloc, char *ms
     }
     m->kd = m->kv + m->n_phase; m->nv = m->kd + m->n_phase; m->nd = m->nv + m->n_phase;
     m->av = m->nd + m->n_phase; m->ad = m->av + m->n_phase; m->bv = m->ad + m->n_phase; m->bd = m->bv + m->n_phase;
+    m->seg = m->bd + m->n_phase;
     return m;
 }
 
@@ -263,15 +272,18 @@ static void row_at_mu(const Model *m, const double *a, double *v, double *dv) {
     for (j = 0; j < n; j++) dv[j] = (j + 1 < n ? v[j + 1] : v[0]) - v[j];
 }
 
-static double pymod1(double a) {   /* Python's a % 1.0 (result in [0, 1)) */
-    double r = fmod(a, 1.0);
-    if (r != 0.0) {
-        if (r < 0.0) r += 1.0;
-    } else {
-        r = 0.0;
-    }
-    return r;
+/* Python's a % 1.0, in [0, 1]: a - floor(a) is the same exactly rounded value as
+ * Python's fmod-and-add (both are one rounding of the exact a - floor(a)). */
+static double pymod1(double a) {
+    double f;
+    if (!(fabs(a) < 4.5e15)) return a - floor(a);   /* beyond the exact range of the cast */
+    f = (double)(long long)a;                        /* truncation; floor for a >= 0 */
+    if (f > a) f -= 1.0;
+    return a - f;
 }
+
+/* tanh, with the saturated range written out: libm's tanh is exactly +-1 there. */
+static double tanh_fast(double x) { return x > 22.0 ? 1.0 : x < -22.0 ? -1.0 : tanh(x); }
 
 int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     double kk[36], t_mesh, lam;
@@ -297,6 +309,11 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     row_at_mu(m, m->fn, m->nv, m->nd);
     row_at_mu(m, m->fl1, m->av, m->ad);
     row_at_mu(m, m->fl2, m->bv, m->bd);
+    for (j = 0; j < n; j++) {
+        double *sg = m->seg + 8 * j;
+        sg[0] = m->kv[j]; sg[1] = m->kd[j]; sg[2] = m->nv[j]; sg[3] = m->nd[j];
+        sg[4] = m->av[j]; sg[5] = m->ad[j]; sg[6] = m->bv[j]; sg[7] = m->bd[j];
+    }
     m->k0 = 0.0;
     for (j = 0; j < n; j++) m->k0 += m->kv[j];
     m->k0 /= n;
@@ -400,6 +417,8 @@ static void fused_outputs(const double *rows, const double *c, const double *phi
     memcpy(out + B_S3 * NBUF, t4, sizeof t4);
 }
 
+static int compact_row(int i) { return i < NX ? i : i - NX + B_Y; }
+
 static int make_propagator(const Model *m, double h, Propagator *p) {
     double a[NX * NX], b[NX * NU], as[NX * NX], bs[NX * NU], dsc[NX], ssc[NU];
     double e[NX * NX], e0[NX * NU], e1[NX * NU], e2[NX * NX], e20[NX * NU], e3[NX * NX], e30[NX * NU], e31[NX * NU];
@@ -477,17 +496,32 @@ static int make_propagator(const Model *m, double h, Propagator *p) {
             p->h31[i * 4 + j] = s31;
             p->h32[i * 4 + j] = s32;
         }
+    memset(p->step_t, 0, sizeof p->step_t);
+    memset(p->bias_rows, 0, sizeof p->bias_rows);
+    for (i = 0; i < NROW - 1; i++) {
+        int row = compact_row(i);
+        for (j = 0; j < B_C; j++) p->step_t[j * NROW + i] = p->step[row * NBUF + j];
+        for (j = 0; j < 3; j++) p->bias_rows[j * NROW + i] = p->step[row * NBUF + B_C + j];
+    }
     p->h = h;
     return 0;
 }
 
-/* The propagator for sub-step h: a cached one whose step equals h to 1e-12 relative (the
- * last-bit jitter of importers' communication steps rebuilds nothing), or a new one. */
+/* h rounded to 12 significant digits, as gearmodel.dynamics.internal_step does: importers'
+ * communication steps that differ in their last bits take the same internal step (both
+ * conversions are correctly rounded, so C and Python agree bit for bit). */
+static double snap12(double h) {
+    char text[64];
+    snprintf(text, sizeof text, "%.11e", h);
+    return strtod(text, NULL);
+}
+
+/* The propagator for sub-step h: a cached one, or a new one. */
 static const Propagator *propagator(Model *m, double h) {
     int i;
     Propagator *p;
     for (i = 0; i < m->n_cached; i++)
-        if (fabs(m->cache[i].h - h) <= 1e-12 * h) return &m->cache[i];
+        if (m->cache[i].h == h) return &m->cache[i];
     p = &m->cache[m->next_slot];
     if (make_propagator(m, h, p) != 0) return NULL;
     if (m->n_cached < N_CACHE) m->n_cached++;
@@ -532,14 +566,16 @@ static void lookup(const Model *m, double pos, int *idx, double *wt) {
 static void mesh_inputs(const Model *m, double delta, double ddot, double th, double thd, double ip, double *u) {
     int i;
     double w, f, mf;
+    const double *sg;
     lookup(m, th * ip, &i, &w);
-    f = (m->kv[i] + w * m->kd[i]) * delta + m->c_mesh * ddot;
+    sg = m->seg + 8 * i;
+    f = (sg[0] + w * sg[1]) * delta + m->c_mesh * ddot;
     if (delta <= 0.0 || f < 0.0) f = 0.0;
-    mf = m->mu_par * tanh(thd * (1.0 / FRICTION_SPEED_SCALE)) * f;
+    mf = m->mu_par * tanh_fast(thd * (1.0 / FRICTION_SPEED_SCALE)) * f;
     u[0] = f - m->k0 * delta - m->c_mesh * ddot;
-    u[1] = mf * (m->nv[i] + w * m->nd[i]);
-    u[2] = mf * (m->av[i] + w * m->ad[i]);
-    u[3] = mf * (m->bv[i] + w * m->bd[i]);
+    u[1] = mf * (sg[2] + w * sg[3]);
+    u[2] = mf * (sg[4] + w * sg[5]);
+    u[3] = mf * (sg[6] + w * sg[7]);
 }
 
 /* ------------------------------------------------------------------ stepping */
@@ -591,10 +627,38 @@ int model_initial_state(Model *m, const double *values, double *x, char *msg, si
     return 0;
 }
 
+/* acc = bias + M^T src over the varying columns: the per-sub-step matrix-vector product.
+ * Built for AVX2 and baseline x86-64, chosen at load time where the toolchain supports it
+ * (no FMA either way: the results are the same on every processor). */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+static void fused_product(const double *M, const double *bias, const double *src, double *acc) {
+    /* Three partial sums over the columns (7 each) shorten the chain of dependent additions
+     * that bounds a sub-step's latency. */
+    double a1[NROW], a2[NROW];
+    int i, j;
+    for (i = 0; i < NROW; i++) {
+        acc[i] = bias[i];
+        a1[i] = 0.0;
+        a2[i] = 0.0;
+    }
+    for (j = 0; j < 7; j++) {
+        const double *c0 = M + j * NROW, *c1 = M + (j + 7) * NROW, *c2 = M + (j + 14) * NROW;
+        const double v0 = src[j], v1 = src[j + 7], v2 = src[j + 14];
+        for (i = 0; i < NROW; i++) {
+            acc[i] += c0[i] * v0;
+            a1[i] += c1[i] * v1;
+            a2[i] += c2[i] * v2;
+        }
+    }
+    for (i = 0; i < NROW; i++) acc[i] = acc[i] + (a1[i] + a2[i]);
+}
+
 int model_step(Model *m, const double *values, double t, double dt, const double *x_in, double *x_out, char *msg,
                size_t msg_len) {
     double lim = m->h_max, q, h, ip = 1.0 / m->pitch;
-    double bufa[NOUT], bufb[NOUT], *src = bufb, *dst = bufa, *tmp, r[4], u2[4], u3[4];
+    double bias[NROW], acc[NROW], bufa[NOUT], bufb[NOUT], *src = bufb, *dst = bufa, *tmp, r[4], u2[4], u3[4];
     const double *a2, *b31, *c32, *M;
     const Propagator *p;
     long n, s;
@@ -609,7 +673,7 @@ int model_step(Model *m, const double *values, double t, double dt, const double
     }
     n = (long)ceil(q);
     if (n < 1) n = 1;
-    h = dt / (double)n;
+    h = snap12(dt / (double)n);
     p = propagator(m, h);
     if (p == NULL) {
         snprintf(msg, msg_len, "the propagator for the internal step %.17g s could not be computed", h);
@@ -627,7 +691,11 @@ int model_step(Model *m, const double *values, double t, double dt, const double
         for (j = 0; j < NBUF; j++) acc += p->init[i * NBUF + j] * bufa[j];
         bufb[i] = acc;
     }
-    M = p->step;
+    /* The constant inputs' share of every product, once per communication step. */
+    for (i = 0; i < NROW; i++)
+        bias[i] = p->bias_rows[i] * bufb[B_C] + p->bias_rows[NROW + i] * bufb[B_C + 1]
+                  + p->bias_rows[2 * NROW + i] * bufb[B_C + 2];
+    M = p->step_t;
     for (s = 0; s < n; s++) {
         const double *mm = src;
         mesh_inputs(m, mm[24], mm[25], mm[26], mm[27], ip, r);
@@ -649,12 +717,10 @@ int model_step(Model *m, const double *values, double t, double dt, const double
             src[B_U + i] = r[i];
             src[B_U3 + i] = u3[i];
         }
-        for (i = 0; i < NOUT; i++) {
-            const double *row = M + i * NBUF;
-            double acc = 0.0;
-            for (j = 0; j < NBUF; j++) acc += row[j] * src[j];
-            dst[i] = acc;
-        }
+        fused_product(M, bias, src, acc);
+        for (i = 0; i < NX; i++) dst[i] = acc[i];
+        for (i = NX; i < NROW - 1; i++) dst[i - NX + B_Y] = acc[i];
+        for (i = B_C; i < NBUF; i++) dst[i] = src[i];
         tmp = src;
         src = dst;
         dst = tmp;

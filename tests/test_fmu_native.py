@@ -1,0 +1,238 @@
+"""The native (C) FMU backend through fmpy: contract, agreement with the numpy reference, jitter.
+
+The C conformance and bad-input checks under AddressSanitizer, and the plain C host, are
+in tests/test_fmu_native_c.py; the other hosts (libcosim, ecos) in
+tests/test_fmu_native_hosts.py.
+
+Tolerances. The C stepper performs the numpy reference's operations in the same order
+except two: the matrix exponentials (LU with partial pivoting here, LAPACK there) and the
+36x24 matrix-vector product of each sub-step (BLAS there), so the propagators agree to
+about 1e-14 relative and every sub-step differs in the last bits. The paper case with a
+prescribed load torque is a neutrally stable rotation driven by the phase-dependent mesh
+forces, and it amplifies such differences: perturbing the numpy step matrix by half an
+ulp (1e-16 relative) already moves omega1 by 3e-6 of its range after 1 s. Hence:
+
+* over the first 20 ms the native FMU equals the numpy stepper to 1e-9 of each signal's
+  largest magnitude over the run (the round-off tolerance of tests/test_fmu.py);
+* over 1 s its deviation from numpy is compared with numpy's own deviation under a
+  perturbation of its step matrix of the size of the two propagators' difference
+  (1e-14 relative): it must not exceed five times that floor (and 1e-4 of the range).
+"""
+from __future__ import annotations
+
+import dataclasses
+import zipfile
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from test_fmu import OUTPUTS, ROUND_OFF, STATE_INDEX, Built, Instance, _built, library_model
+
+from gearmodel import dynamics
+from gearmodel.fmu_contract import CONTRACTS, HELICAL_GEAR_PAIR
+from gearmodel.fmu_native import build_gear_pair_fmu
+
+#: Deviation allowed over 1 s, as a multiple of numpy's own round-off floor (module docstring).
+FLOOR_FACTOR = 5.0
+
+
+@pytest.fixture(scope="session")
+def native(native_fmu, tmp_path_factory) -> Built:
+    return _built(native_fmu, None, tmp_path_factory.mktemp("native_cache"), tmp_path_factory.mktemp("native_unzip"))
+
+
+@pytest.fixture(scope="session")
+def pythonfmu_paper(tmp_path_factory):
+    from gearmodel.fmu_build import build_fmu
+    return build_fmu(out_dir=tmp_path_factory.mktemp("pythonfmu_paper"), backend="pythonfmu")
+
+
+def _variables(path):
+    md = read_model_description(str(path))
+    return [(v.name, v.valueReference, v.causality, v.variability, v.unit, v.description,
+             None if v.start is None else float(v.start)) for v in md.modelVariables]
+
+
+# ---------------------------------------------------------------------------- contract
+def test_validate_fmu_reports_no_problem(native_fmu, native_components):
+    assert validate_fmu(str(native_fmu)) == []
+    for path in native_components.values():
+        assert validate_fmu(str(path)) == []
+
+
+def test_same_variables_as_the_pythonfmu_backend(native_fmu, pythonfmu_paper):
+    """Names, value references, causality, variability, units, descriptions and start
+    values: identical (both come from gearmodel.fmu_contract and the same build defaults)."""
+    a, b = _variables(native_fmu), _variables(pythonfmu_paper)
+    assert [v[:6] for v in a] == [v[:6] for v in b]
+    # pythonfmu writes start values with 16 significant digits, the native build with 17
+    # (round-trip exact): equal to 1e-15.
+    assert all((x[6] is None) == (y[6] is None) and (x[6] is None or abs(x[6] - y[6]) <= 1e-15 * abs(y[6]))
+               for x, y in zip(a, b))
+    assert [v[0] for v in _variables(native_fmu)] == [v.name for v in HELICAL_GEAR_PAIR.variables]
+
+
+def test_components_have_the_contracts_variables(native_components):
+    for name, path in native_components.items():
+        assert [v[:3] for v in _variables(path)] == [
+            (v.name, i, v.causality) for i, v in enumerate(CONTRACTS[name].variables)]
+
+
+def test_fmu_carries_its_sources_and_a_checked_table(native_fmu):
+    with zipfile.ZipFile(native_fmu) as zf:
+        names = set(zf.namelist())
+        md = zf.read("modelDescription.xml").decode()
+    for f in ("sources/fmi2_glue.c", "sources/helical_gear_pair.c", "sources/fmu_config.c",
+              "resources/mesh_table.bin", "binaries/linux64/HelicalGearPair.so"):
+        assert f in names
+    assert '<File name="helical_gear_pair.c"/>' in md and 'needsExecutionTool="false"' in md
+
+
+def test_guid_tracks_the_table_and_is_reproducible(native_fmu, tmp_path):
+    guid = read_model_description(str(native_fmu)).guid
+    assert read_model_description(str(build_gear_pair_fmu(None, tmp_path / "again"))).guid == guid
+    other = build_gear_pair_fmu({"table": {"n_phase": 128}}, tmp_path / "other")
+    assert read_model_description(str(other)).guid != guid
+
+
+# ---------------------------------------------------------------------------- numpy reference
+def _library_states(built: Built, n_steps: int, h: float = 1e-3, perturb: float = 0.0) -> np.ndarray:
+    """The numpy stepper on the FMU's grid with its start values; optionally with the step
+    matrix perturbed by ``perturb`` (relative, normal, fixed seed) to measure the round-off floor."""
+    model, p = library_model(built)
+    T1, T2 = built.info["inputs"]["T1"], built.info["inputs"]["T2"]
+    if perturb:
+        n, sub = dynamics.internal_step(model, h, p["max_internal_step"])
+        prop = model.propagator(sub, False)
+        step = prop.step * (1.0 + perturb * np.random.default_rng(1).standard_normal(prop.step.shape))
+        step.flags.writeable = False
+        model._cache[(float(sub), False)] = dataclasses.replace(prop, step=step)
+    x = dynamics.static_equilibrium(model, None, T1, p["omega1_start"])
+    rows = [_output_row(x, model)]
+    for _ in range(n_steps):
+        x = dynamics.advance(x, 0.0, h, T1, T2, model, max_step=p["max_internal_step"])
+        rows.append(_output_row(x, model))
+    return np.array(rows)
+
+
+def _output_row(x, model) -> list:
+    mesh = dynamics.mesh_outputs(x, model)
+    return [float(x[STATE_INDEX[n]]) if n in STATE_INDEX else float(mesh[n]) for n in OUTPUTS]
+
+
+def _fmu_run(built: Built, n_steps: int, h: float = 1e-3) -> np.ndarray:
+    inst = Instance(built).init()
+    times = np.arange(n_steps + 1) * h
+    rows = inst.run(times)
+    inst.free()
+    return rows
+
+
+@pytest.fixture(scope="module")
+def one_second(native):
+    return _fmu_run(native, 1000), _library_states(native, 1000)
+
+
+def test_first_20_ms_equal_the_numpy_stepper_to_round_off(native, one_second):
+    fmu, ref = one_second
+    scale = np.abs(ref).max(axis=0) + 1e-300
+    err = np.abs(fmu[:21] - ref[:21]).max(axis=0) / scale
+    assert np.all(err <= ROUND_OFF), dict(zip(OUTPUTS, err))
+    assert np.all(ref[:, OUTPUTS.index("F_mesh")] > 0)   # loaded and meshing: not vacuous
+
+
+def test_one_second_agrees_with_numpy_within_its_round_off_floor(native, one_second):
+    fmu, ref = one_second
+    floor = np.abs(_library_states(native, 1000, perturb=1e-14) - ref).max(axis=0)
+    dev = np.abs(fmu - ref).max(axis=0)
+    span = np.ptp(ref, axis=0) + 1e-300
+    assert np.all(dev <= FLOOR_FACTOR * floor + 1e-300), dict(zip(OUTPUTS, dev / (floor + 1e-300)))
+    assert np.all(dev / span <= 1e-4), dict(zip(OUTPUTS, dev / span))
+
+
+def test_pythonfmu_and_native_fmus_agree(native, pythonfmu_paper):
+    """The two backends of one contract, same importer (fmpy simulate_fmu), 20 ms."""
+    a = simulate_fmu(str(native.path), stop_time=0.02, output_interval=1e-3, output=list(OUTPUTS))
+    b = simulate_fmu(str(pythonfmu_paper), stop_time=0.02, output_interval=1e-3, output=list(OUTPUTS))
+    for name in OUTPUTS:
+        scale = np.abs(b[name]).max() + 1e-300
+        assert np.abs(a[name] - b[name]).max() / scale <= ROUND_OFF, name
+
+
+def test_last_bit_jitter_of_the_communication_step_changes_nothing(native):
+    """Importers send step sizes that differ in the last bits (fmpy's t_{n+1} - t_n); the
+    native stepper reuses its propagator for sub-steps equal to 1e-12 relative, so the
+    outputs are bit-identical to those of exact steps."""
+    exact = _fmu_run(native, 50)
+    inst = Instance(native, "jitter").init()
+    rows, t = [inst.get()], 0.0
+    for k in range(50):
+        h = 1e-3 * (1.0 + (k % 5 - 2) * 2.2e-16)
+        inst.step(t, h)
+        t += h
+        rows.append(inst.get())
+    inst.free()
+    np.testing.assert_array_equal(np.array(rows), exact)
+
+
+def test_second_gear_set_runs_and_agrees(tmp_path):
+    from test_fmu import OTHER_CONFIG
+    path = build_gear_pair_fmu(OTHER_CONFIG, tmp_path / "dist", cache_dir=tmp_path / "cache")
+    built = _built(path, OTHER_CONFIG, tmp_path / "cache", tmp_path)
+    fmu, ref = _fmu_run(built, 20), _library_states(built, 20)
+    scale = np.abs(ref).max(axis=0) + 1e-300
+    assert np.all(np.abs(fmu - ref).max(axis=0) / scale <= ROUND_OFF)
+
+
+# ---------------------------------------------------------------------------- components
+def test_components_equal_the_pythonfmu_components(native_components, tmp_path):
+    """Same RK4 arithmetic in the same order: bit-identical outputs."""
+    from gearmodel import drivetrain as dt
+    py = dt.build_component_fmus(tmp_path)
+    starts = {"TorsionalSpringDamper": {"phi_a": 0.3, "w_a": 2.0, "phi_b": 0.1, "w_b": 1.5}}
+    for name, path in native_components.items():
+        a = simulate_fmu(str(path), stop_time=0.05, output_interval=1e-3, start_values=starts.get(name, {}))
+        b = simulate_fmu(str(py[name]), stop_time=0.05, output_interval=1e-3, start_values=starts.get(name, {}))
+        for col in a.dtype.names:
+            np.testing.assert_array_equal(a[col], b[col], err_msg=f"{name}.{col}")
+
+
+# ---------------------------------------------------------------------------- statuses via fmpy
+def test_bad_input_discards_and_rollback_continues_bit_identically(native):
+    from fmpy.fmi1 import FMICallException
+
+    inst = Instance(native, "bad").init()
+    inst.step(0.0, 1e-3)
+    state = inst.fmu.getFMUstate()
+    before = inst.get()
+    inst.set(T1=float("nan"))
+    with pytest.raises(FMICallException):
+        inst.step(1e-3, 1e-3)              # fmi2Discard: fmpy raises on any status above warning
+    np.testing.assert_array_equal(inst.get(), before)
+    assert any("T1=nan" in m and "outside the allowed range" in m for _, m in inst.messages)
+    inst.fmu.setFMUstate(state)            # the rollback the standard prescribes after a discard
+    inst.step(1e-3, 1e-3)
+    blob = inst.fmu.serializeFMUstate(inst.fmu.getFMUstate())
+    after = inst.get()
+    inst.free()
+    ref = _fmu_run(native, 2)
+    np.testing.assert_array_equal(after, ref[-1])
+    fresh = Instance(native, "fresh")
+    fresh.fmu.setupExperiment(startTime=0.0)
+    fresh.fmu.setFMUstate(fresh.fmu.deSerializeFMUstate(blob))
+    np.testing.assert_array_equal(fresh.get(), after)
+    fresh.free()
+
+
+def test_invalid_parameter_fails_initialization_with_an_error(native):
+    from fmpy.fmi1 import FMICallException
+
+    inst = Instance(native, "badpar")
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    inst.set(mu=0.31)
+    with pytest.raises(FMICallException):
+        inst.fmu.exitInitializationMode()
+    assert any("mu=0.31" in m for _, m in inst.messages)
+    inst.fmu.freeInstance()
