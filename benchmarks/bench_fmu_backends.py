@@ -1,0 +1,125 @@
+"""Speed of the two HelicalGearPair FMU backends side by side: native (C) and pythonfmu.
+
+    python benchmarks/bench_fmu_backends.py [--stop-time 1.0] [--step 1e-3] [--rounds 5]
+
+Builds both FMUs of the paper case, then measures in interleaved rounds (every round
+runs every case once, so a change of the shared machine's load hits all cases alike)
+and reports the median wall time and real-time factor (simulated / wall time) of:
+
+* ``FMU2Slave loop``  fmpy's FMU2Slave: one doStep and one getReal of all 16 outputs per step;
+* ``simulate_fmu``    fmpy.simulate_fmu (extraction, instantiation and recording included);
+* ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds);
+* ``C host``          tests/native/host.c: dlopen of the native binary from a plain C program
+                      (native backend only; no Python in the process).
+
+Both FMUs use their default internal step (2/3 of a table interval at 31.56 rad/s:
+60 sub-steps per millisecond). The last line is one JSON object with the headline figures.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+
+from gearmodel.fmu_build import build_fmu  # noqa: E402
+from gearmodel.fmu_native import find_compiler  # noqa: E402
+
+
+def fmpy_loop(path, md, unzip, n, h):
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="HelicalGearPair", instanceName="bench")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    for k in range(n):
+        fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+        fmu.getReal(outputs)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def libcosim_run(path, n, h):
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.ERROR)
+    ex = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
+    ex.add_local_slave(CosimLocalSlave(fmu_path=str(path), instance_name="gears"))
+    if not ex.step(n):
+        raise RuntimeError("libcosim run failed")
+
+
+def c_host(exe, unzip, stop_time, h):
+    out = subprocess.run([str(exe), str(unzip), repr(stop_time), repr(h)], capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--stop-time", type=float, default=1.0, help="simulated time [s] (default 1.0)")
+    parser.add_argument("--step", type=float, default=1e-3, help="communication step [s] (default 1e-3)")
+    parser.add_argument("--rounds", type=int, default=5, help="interleaved rounds, medians reported (>= 5)")
+    args = parser.parse_args(argv)
+    if args.rounds < 5:
+        parser.error("--rounds must be >= 5")
+    n = int(round(args.stop_time / args.step))
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        fmus = {b: build_fmu(out_dir=tmp / b, cache_dir=tmp / "cache", backend=b) for b in ("native", "pythonfmu")}
+        cases = {}
+        for b, path in fmus.items():
+            md = read_model_description(str(path))
+            unzip = extract(str(path), unzipdir=str(tmp / f"unzip_{b}"))
+            cases[(b, "FMU2Slave loop")] = lambda p=path, m=md, u=unzip: fmpy_loop(p, m, u, n, args.step)
+            cases[(b, "simulate_fmu")] = lambda p=path: simulate_fmu(str(p), stop_time=args.stop_time,
+                                                                     output_interval=args.step)
+            try:
+                import libcosimpy  # noqa: F401
+                cases[(b, "libcosim")] = lambda p=path: libcosim_run(p, n, args.step)
+            except ImportError:
+                pass
+        host_src, cc = REPO / "tests" / "native" / "host.c", find_compiler()
+        if host_src.exists() and cc:
+            exe = tmp / "host"
+            subprocess.run([*cc.split(), "-std=c99", "-O2", str(host_src), "-o", str(exe), "-ldl", "-lm"], check=True)
+            unzip = tmp / "unzip_native"
+            cases[("native", "C host")] = lambda: c_host(exe, unzip, args.stop_time, args.step)
+        times = {k: [] for k in cases}
+        for _ in range(args.rounds):
+            for key, fn in cases.items():
+                times[key].append(timed(fn))
+        shutil.rmtree(tmp / "cache", ignore_errors=True)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"HelicalGearPair FMU, paper case: {args.stop_time:g} s at a communication step of {args.step:g} s, "
+          f"median of {args.rounds} interleaved rounds")
+    print(f"{'backend':<10} {'host':<16} {'wall [s]':>10} {'real-time factor':>17}")
+    for (b, host), t in med.items():
+        print(f"{b:<10} {host:<16} {t:>10.4f} {args.stop_time / t:>16.1f}x")
+    rtf = {f"rtf_{b}_{host.replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}": round(args.stop_time / t, 2)
+           for (b, host), t in med.items()}
+    print(json.dumps(rtf, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
