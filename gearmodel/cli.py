@@ -111,8 +111,13 @@ def _cmd_run(args):
     s = run_paper_case(args.out, mu=args.mu, duration=args.duration, step=args.step)
     _print_report(s["report"], f"{args.out}/report")
     sig = s["signals"]
-    print(f"FMU {s['fmu']} simulated with fmpy: {s['duration_s']:g} s at a communication step of "
-          f"{s['communication_step_s']:g} s, real-time factor {s['real_time_factor']:.1f}")
+    print(f"FMU {s['fmu']} ({s['backend']} backend) simulated with fmpy: {s['duration_s']:g} s at a "
+          f"communication step of {s['communication_step_s']:g} s, real-time factor {s['real_time_factor']:.1f}")
+    if "backends" in s:
+        b = s["backends"]
+        print(f"  pythonfmu FMU, same run          real-time factor {b['pythonfmu_real_time_factor']:.1f}; "
+              f"largest deviation of the native outputs {b['largest_relative_deviation']:.1e} of the range "
+              f"({b['largest_deviation_output']}; round-off, see tests/test_fmu_native.py)")
     print(f"  speeds                         omega1 {s['omega1_mean_rad_per_s']:.3f} rad/s, ratio "
           f"{s['speed_ratio']:.5f} (z2/z1 = {s['tooth_ratio']:.5f})")
     print(f"  mesh force                     {sig['F_mesh']['mean'] / 1e3:.3f} kN mean, "

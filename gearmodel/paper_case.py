@@ -1,8 +1,9 @@
 """The main job: the paper case end to end, from the quasi-static model to the FMU in fmpy.
 
 1. the paper reproduction (:mod:`gearmodel.report`) into ``OUT/report/``;
-2. the ``HelicalGearPair`` FMU of the paper's gear set (:mod:`gearmodel.fmu_build`) into
-   ``OUT/fmu/``;
+2. the ``HelicalGearPair`` FMU of the paper's gear set (:mod:`gearmodel.fmu_build`, the
+   native backend where a C compiler is found) into ``OUT/fmu/``, and for comparison the
+   pythonfmu FMU into ``OUT/fmu_pythonfmu/``;
 3. an fmpy co-simulation of the FMU at the paper's operating point (T1 = 1000 N m, the
    FMU's steady load torque, omega1 = P/T1), whose outputs are summarised (speeds and
    ratio, mesh force, dynamic transmission error, y and z vibration of both gears,
@@ -38,6 +39,33 @@ def _progress_callback(duration: float):
         return True
 
     return step_finished, bar
+
+
+def _backend_of(fmu) -> str:
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as zf:
+        return json.loads(zf.read("resources/gearpair_build.json")).get("backend", "pythonfmu")
+
+
+def compare_backends(native_res, out_dir: str, duration: float, step: float, mu: float) -> dict:
+    """The pythonfmu FMU of the same gear set on the same grid: its real-time factor and the
+    largest deviation of the native FMU's outputs from it, relative to each output's range
+    (both run the same scheme; they differ by round-off, which this neutrally stable
+    rotation amplifies slowly: tests/test_fmu_native.py)."""
+    from fmpy import simulate_fmu
+
+    from .fmu_build import build_fmu
+
+    fmu = build_fmu(out_dir=os.path.join(out_dir, "fmu_pythonfmu"), backend="pythonfmu")
+    t0 = time.perf_counter()
+    res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values={"mu": mu},
+                       output=list(OUTPUTS))
+    wall = time.perf_counter() - t0
+    dev = {k: float(np.max(np.abs(native_res[k] - res[k])) / max(float(np.ptp(res[k])), 1e-300)) for k in OUTPUTS}
+    worst = max(dev, key=dev.get)
+    return {"pythonfmu_fmu": str(fmu), "pythonfmu_real_time_factor": duration / wall,
+            "largest_relative_deviation": dev[worst], "largest_deviation_output": worst, "deviation": dev}
 
 
 def fmu_summary(res, z1: int, z2: int, settle: float, wall: float, duration: float) -> dict:
@@ -156,7 +184,8 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
         raise ValueError(f"step={step!r} s must be in (0, {t_mesh / 8:.4g}] s (eight samples per mesh cycle)")
     os.makedirs(out_dir, exist_ok=True)
     report = write_report(os.path.join(out_dir, "report"), mu=mu)
-    fmu = build_fmu(out_dir=os.path.join(out_dir, "fmu"))
+    fmu = build_fmu(out_dir=os.path.join(out_dir, "fmu"))   # native where a C compiler is found
+    backend = _backend_of(fmu)
     callback, bar = _progress_callback(duration)
     t0 = time.perf_counter()
     res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values={"mu": mu},
@@ -169,6 +198,9 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
     summ = fmu_summary(res, gear.z1, gear.z2, settle, wall, duration)
     summ["mu"] = mu
     summ["fmu"] = str(fmu)
+    summ["backend"] = backend
+    if backend == "native":
+        summ["backends"] = compare_backends(res, out_dir, duration, step, mu)
     summ["figures"] = plot_fmu_run(res, summ, out_dir)
     with open(os.path.join(out_dir, "fmu_summary.json"), "w") as fh:
         json.dump(summ, fh, indent=2)
