@@ -113,7 +113,7 @@ def main(argv=None) -> int:
     if args.runs < 5:
         parser.error("--runs must be >= 5")
     with tempfile.TemporaryDirectory() as tmp:
-        path = build_fmu(out_dir=Path(tmp) / "dist", cache_dir=Path(tmp) / "cache")
+        path = build_fmu(out_dir=Path(tmp) / "dist", cache_dir=Path(tmp) / "cache", backend="pythonfmu")
         md = read_model_description(str(path))
         unzip = extract(str(path), unzipdir=str(Path(tmp) / "unzip"))
         import json

@@ -8,7 +8,8 @@ and reports the median wall time and real-time factor (simulated / wall time) of
 
 * ``FMU2Slave loop``  fmpy's FMU2Slave: one doStep and one getReal of all 16 outputs per step;
 * ``simulate_fmu``    fmpy.simulate_fmu (extraction, instantiation and recording included);
-* ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds);
+* ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds;
+                      the stepping is timed, not the execution's set-up);
 * ``C host``          tests/native/host.c: dlopen of the native binary from a plain C program
                       (native backend only; no Python in the process).
 
@@ -59,8 +60,10 @@ def libcosim_run(path, n, h):
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
     ex.add_local_slave(CosimLocalSlave(fmu_path=str(path), instance_name="gears"))
+    t0 = time.perf_counter()   # stepping only: the execution's set-up (FMU unpacking) is not timed
     if not ex.step(n):
         raise RuntimeError("libcosim run failed")
+    return time.perf_counter() - t0
 
 
 def c_host(exe, unzip, stop_time, h):
@@ -69,9 +72,10 @@ def c_host(exe, unzip, stop_time, h):
 
 
 def timed(fn):
+    """Wall time of fn(), or the time fn reports itself (the part that steps)."""
     t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
+    reported = fn()
+    return reported if isinstance(reported, float) else time.perf_counter() - t0
 
 
 def main(argv=None) -> int:
