@@ -47,12 +47,12 @@ if not NATIVE_DIR.is_dir():  # installed: fmu_src ships as gearmodel.fmu_src
 
 #: Sources shared by every native FMU.
 COMMON_SOURCES = ("fmi2_api.h", "model.h", "fmi2_glue.c", "sha256.h", "sha256.c", "dense.h", "dense.c")
-#: Model unit of each FMU.
+#: Model unit(s) of each FMU (the inertia-like components share rotor.c).
 MODEL_SOURCES = {
-    "HelicalGearPair": "helical_gear_pair.c",
-    "InductionMotor": "induction_motor.c",
-    "TorsionalSpringDamper": "torsional_spring_damper.c",
-    "InertiaLoad": "inertia_load.c",
+    "HelicalGearPair": ("helical_gear_pair.c",),
+    "InductionMotor": ("induction_motor.c", "rotor.c", "rotor.h"),
+    "TorsionalSpringDamper": ("torsional_spring_damper.c",),
+    "InertiaLoad": ("inertia_load.c", "rotor.c", "rotor.h"),
 }
 TABLE_FILE = "mesh_table.bin"
 TABLE_MAGIC = b"GMTABLE1"
@@ -211,8 +211,8 @@ def model_description(contract: Contract, starts: dict, guid: str, description: 
 def compile_library(model_name: str, src_dir: Path, out: Path, cc: str | None = None, extra_flags=(),
                     target: str = "native") -> Path:
     """Compile the FMU's shared library from ``src_dir`` into ``out``; return ``out``."""
-    unit = MODEL_SOURCES[model_name]
-    sources = [str(src_dir / n) for n in ("fmi2_glue.c", "sha256.c", "dense.c", unit, "fmu_config.c")]
+    units = [f for f in MODEL_SOURCES[model_name] if f.endswith(".c")]
+    sources = [str(src_dir / n) for n in ("fmi2_glue.c", "sha256.c", "dense.c", *units, "fmu_config.c")]
     if target == "win64":
         cmd = [MINGW, "-shared", *[f for f in CFLAGS if f not in ("-fPIC", "-fvisibility=hidden")],
                "-o", str(out), *sources, "-lm"]
@@ -241,7 +241,7 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
         stage = Path(tmp)
         src = stage / "sources"
         src.mkdir()
-        for f in (*COMMON_SOURCES, MODEL_SOURCES[name]):
+        for f in (*COMMON_SOURCES, *MODEL_SOURCES[name]):
             shutil.copyfile(NATIVE_DIR / f, src / f)
         (src / "fmu_config.c").write_text(config_source(contract, starts, guid, resource_sha256, ranges),
                                           encoding="utf-8")
@@ -251,7 +251,7 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
         if shutil.which(MINGW):
             binaries[f"binaries/win64/{name}.dll"] = compile_library(name, src, stage / "lib.dll", target="win64")
         md = model_description(contract, starts, guid, description, version,
-                               ["fmi2_glue.c", "sha256.c", "dense.c", MODEL_SOURCES[name], "fmu_config.c"],
+                               ["fmi2_glue.c", "sha256.c", "dense.c", *MODEL_SOURCES[name], "fmu_config.c"],
                                experiment)
         tmp_fmu = out_dir / f".{name}.{os.getpid()}.native.fmu"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
@@ -270,7 +270,7 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
 def source_hash(model_name: str) -> str:
     """SHA-256 over the C sources of one native FMU (enters its GUID)."""
     h = hashlib.sha256()
-    for f in (*COMMON_SOURCES, MODEL_SOURCES[model_name]):
+    for f in (*COMMON_SOURCES, *MODEL_SOURCES[model_name]):
         h.update(f.encode())
         h.update((NATIVE_DIR / f).read_bytes())
     h.update(" ".join(CFLAGS).encode())
