@@ -49,53 +49,23 @@ from pythonfmu.enums import Fmi2Status
 
 from . import dynamics
 from .fmi_robust import RobustAccess, changed_parameter, complete_model_description, finite, step_problem
+from .fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS, GEAR_PAIR_MESH_OUTPUTS, GEAR_PAIR_STATE_OUTPUTS,
+                           HELICAL_GEAR_PAIR)
 from .mesh_table import load_table
 
 BUILD_INFO_FILE = "gearpair_build.json"
 STATE_FORMAT = "HelicalGearPair-state/1"
 
-#: (name, unit, description). Order = value references.
-INPUTS = (
-    ("T1", "N.m", "pinion drive torque (positive drives the pinion in its direction of rotation)"),
-    ("T2", "N.m", "gear load torque (positive opposes the gear's rotation)"),
-)
-PARAMETERS = (
-    ("mu", "1", "tooth friction coefficient (within the mesh table's range)"),
-    ("c_mesh", "N.s/m", "mesh damping along the tooth normal"),
-    ("k_bearing", "N/m", "bearing stiffness (y and z, both gears)"),
-    ("c_bearing", "N.s/m", "bearing damping (y and z, both gears)"),
-    ("m1", "kg", "pinion mass"),
-    ("m2", "kg", "gear mass"),
-    ("J1", "kg.m2", "pinion polar moment of inertia"),
-    ("J2", "kg.m2", "gear polar moment of inertia"),
-    ("omega1_start", "rad/s", "pinion speed at the start (static equilibrium under T1)"),
-    ("max_internal_step", "s", "largest internal integration step within one communication step"),
-)
-OUTPUTS = (
-    ("y1", "m", "pinion displacement along y (line-of-action direction)"),
-    ("z1", "m", "pinion axial displacement z"),
-    ("theta1", "rad", "pinion rotation angle"),
-    ("y2", "m", "gear displacement along y"),
-    ("z2", "m", "gear axial displacement z"),
-    ("theta2", "rad", "gear rotation angle"),
-    ("omega1", "rad/s", "pinion angular velocity"),
-    ("omega2", "rad/s", "gear angular velocity"),
-    ("F_mesh", "N", "dynamic mesh force along the tooth normal (compressive, >= 0)"),
-    ("dte", "m", "dynamic transmission error (mesh approach) along the tooth normal"),
-    ("k_mesh", "N/m", "friction-modulated mesh stiffness along the tooth normal at the current mesh phase"),
-    ("y1_dot", "m/s", "pinion velocity along y (bearing force in y: k_bearing y1 + c_bearing y1_dot)"),
-    ("z1_dot", "m/s", "pinion axial velocity"),
-    ("y2_dot", "m/s", "gear velocity along y"),
-    ("z2_dot", "m/s", "gear axial velocity"),
-    ("friction_power", "W", "power dissipated by tooth friction, mu F (sum s N l / F omega1 - sum s N (D - l) / F omega2)"),
-)
+#: (name, unit, description) from the FMU contract. Order = value references.
+INPUTS = tuple((v.name, v.unit, v.description) for v in HELICAL_GEAR_PAIR.inputs)
+PARAMETERS = tuple((v.name, v.unit, v.description) for v in HELICAL_GEAR_PAIR.parameters)
+OUTPUTS = tuple((v.name, v.unit, v.description) for v in HELICAL_GEAR_PAIR.outputs)
 #: Outputs taken from the state vector: name -> index (q = [y1,z1,th1,y2,z2,th2], then qdot).
-STATE_OUTPUTS = {"y1": 0, "z1": 1, "theta1": 2, "y2": 3, "z2": 4, "theta2": 5, "omega1": 8, "omega2": 11,
-                 "y1_dot": 6, "z1_dot": 7, "y2_dot": 9, "z2_dot": 10}
+STATE_OUTPUTS = GEAR_PAIR_STATE_OUTPUTS
 #: Outputs from the library's mesh_output_values(), in its order.
-MESH_OUTPUTS = ("F_mesh", "dte", "k_mesh", "friction_power")
+MESH_OUTPUTS = GEAR_PAIR_MESH_OUTPUTS
 #: Parameters passed to the library's DynamicParameters (the others are the slave's own).
-DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2")
+DYNAMIC_PARAMETERS = GEAR_PAIR_DYNAMIC_PARAMETERS
 
 
 

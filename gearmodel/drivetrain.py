@@ -69,7 +69,7 @@ from pathlib import Path
 import numpy as np
 
 import gearmodel
-from gearmodel import fmu_build
+from gearmodel import fmu_build, fmu_contract
 
 COMPONENT_DIR = next((p for p in (Path(gearmodel.__file__).resolve().parent / "fmu_src" / "components",
                                   fmu_build.REPO_ROOT / "fmu_src" / "components") if p.is_dir()),
@@ -100,7 +100,9 @@ def build_component_fmu(model: str, out_dir) -> Path:
     slave = (COMPONENT_DIR / COMPONENTS[model]).read_text(encoding="utf-8")
     common = (COMPONENT_DIR / COMMON_SOURCE).read_text(encoding="utf-8")
     robust = fmu_build.ROBUST_SOURCE.read_text(encoding="utf-8")
-    tag = hashlib.sha256(json.dumps([model, slave, common, robust, pythonfmu_version]).encode()).hexdigest()[:12]
+    contract = Path(fmu_contract.__file__).read_text(encoding="utf-8")
+    tag = hashlib.sha256(json.dumps([model, slave, common, robust, contract, pythonfmu_version]).encode()
+                         ).hexdigest()[:12]
     package, entry = f"gmcomp_{tag}", f"{model.lower()}_{tag}"
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -111,6 +113,7 @@ def build_component_fmu(model: str, out_dir) -> Path:
         (pkg / "__init__.py").write_text(f'"""gearmodel drivetrain component {model}, build {tag}."""\n')
         (pkg / "fmi_common.py").write_text(common, encoding="utf-8")
         (pkg / "fmi_robust.py").write_text(robust, encoding="utf-8")
+        (pkg / "fmu_contract.py").write_text(contract, encoding="utf-8")
         (pkg / "slave.py").write_text(slave, encoding="utf-8")
         script = stage / f"{entry}.py"
         script.write_text(fmu_build.ENTRY_MODULE.format(model=model, tag=tag, package=package), encoding="utf-8")

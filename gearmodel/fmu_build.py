@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import gearmodel
+from gearmodel.fmu_contract import GEAR_PAIR_DYNAMIC_PARAMETERS, HELICAL_GEAR_PAIR
 from gearmodel.geometry import GearPair
 from gearmodel.mesh_table import MeshTable, load_table, save_table
 
@@ -68,14 +69,14 @@ SLAVE_SOURCE = fmu_source("helical_gear_pair.py")
 ROBUST_SOURCE = fmu_source("fmi_robust.py")
 MODEL_NAME = "HelicalGearPair"
 #: Modules bundled into the FMU (numpy-only at import), by their name in the bundle.
-RUNTIME_MODULES = ("mesh_table", "dynamics")
+RUNTIME_MODULES = ("mesh_table", "dynamics", "fmu_contract")
 BUILD_INFO_FILE = "gearpair_build.json"
 TABLE_FILE = "mesh_table.npz"
 DEFAULT_EXPERIMENT = MappingProxyType({"start_time": 0.0, "stop_time": 0.1, "step_size": 1e-3})
 DEFAULT_TORQUE_FACTOR = 10.0
 #: FMU parameters handed to gearmodel.dynamics.DynamicParameters.
-DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2")
-FMU_PARAMETERS = DYNAMIC_PARAMETERS + ("omega1_start", "max_internal_step")
+DYNAMIC_PARAMETERS = GEAR_PAIR_DYNAMIC_PARAMETERS
+FMU_PARAMETERS = tuple(v.name for v in HELICAL_GEAR_PAIR.parameters)
 #: pythonfmu's entry module (resources/helicalgearpair_<tag>.py, named in slavemodule.txt).
 ENTRY_MODULE = '''"""pythonfmu entry point of the {model} FMU, build {tag}: the slave is {package}.slave.
 

@@ -47,9 +47,22 @@ def rk4(f, x, h, n):
     return x
 
 
+def contract_tables(contract) -> tuple:
+    """(INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH) of :class:`Component` from an FMU contract
+    (gearmodel.fmu_contract): the one declaration of the component's variables."""
+    return (tuple((v.name, v.unit, v.description, v.start) for v in contract.inputs),
+            tuple((v.name, v.unit, v.description, v.start) for v in contract.parameters),
+            tuple((v.name, v.unit, v.description) for v in contract.outputs),
+            {v.name: v.depends for v in contract.outputs if v.depends})
+
+
 class Component(RobustAccess, Fmi2Slave):
-    """Base of a component slave. Subclasses set the tables below and implement
-    :meth:`check_parameters`, :meth:`initialize`, :meth:`advance` and :meth:`outputs`."""
+    """Base of a component slave. Subclasses set ``CONTRACT`` and the tables below (from
+    :func:`contract_tables`) and implement :meth:`outputs`, and with a ``STATE`` also
+    :meth:`initialize` and :meth:`advance` (the base versions raise NotImplementedError)."""
+
+    #: The component's FMU contract (gearmodel.fmu_contract.Contract).
+    CONTRACT = None
 
     #: (name, unit, description, start) of the continuous inputs.
     INPUTS = ()
@@ -89,18 +102,27 @@ class Component(RobustAccess, Fmi2Slave):
 
     # ------------------------------------------------------------------ to be implemented
     def check_parameters(self, p: dict):
-        """A message naming the bad parameter, its value and the allowed range, or None."""
+        """A message naming the bad parameter, its value and the allowed range, or None:
+        the ranges of the FMU contract (gearmodel.fmu_contract, ``CONTRACT``)."""
+        for v in self.CONTRACT.parameters:
+            problem = v.problem(p[v.name])
+            if problem is not None:
+                return problem
         return None
 
     def initialize(self, p: dict) -> None:
         """Set the internal state from the parameters ``p`` (validated)."""
+        if self.STATE:
+            raise NotImplementedError(f"{type(self).__name__} has a state and must implement initialize")
 
     def advance(self, t: float, h: float, p: dict) -> None:
         """Advance the internal state from ``t`` by ``h`` with the inputs held."""
+        if self.STATE:
+            raise NotImplementedError(f"{type(self).__name__} has a state and must implement advance")
 
     def outputs(self, p: dict) -> dict:
         """Output values from the internal state and the current inputs."""
-        return {}
+        raise NotImplementedError(f"{type(self).__name__} must implement outputs")
 
     # ------------------------------------------------------------------ model description
     def to_xml(self, model_options=None) -> Element:
@@ -239,13 +261,3 @@ class Component(RobustAccess, Fmi2Slave):
         for name, value in internal.items():
             setattr(self, "_" + name, value)
         self._time, self._fixed, self._fault = time, fixed, fault
-
-
-
-def check_range(name, value, lo, hi, unit, lo_open=True, hi_open=True):
-    """A message naming ``name``, its value and the allowed range if outside, else None."""
-    bad = (value <= lo if lo_open else value < lo) or (value >= hi if hi_open else value > hi)
-    if bad:
-        return (f"parameter {name}={value!r} {unit} is outside the allowed range "
-                f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}")
-    return None

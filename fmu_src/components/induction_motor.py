@@ -22,38 +22,16 @@ from __future__ import annotations
 
 import math
 
-from .fmi_common import Component, check_range, rk4
+from .fmi_common import Component, contract_tables, rk4
+from .fmu_contract import INDUCTION_MOTOR
 
 
 class InductionMotor(Component):
     """Induction motor rotor: Kloss torque-speed curve, rotor inertia, shaft torque input."""
 
-    INPUTS = (
-        ("tau", "N.m", "torque of the coupling shaft on the rotor (positive brakes the motor)", 0.0),
-    )
-    PARAMETERS = (
-        ("J", "kg.m2", "rotor moment of inertia", 0.5),
-        ("omega_sync", "rad/s", "mechanical synchronous speed (2 pi f_supply / pole pairs)", 32.0),
-        ("T_breakdown", "N.m", "breakdown (maximum) torque of the Kloss curve", 2500.0),
-        ("s_breakdown", "1", "breakdown slip of the Kloss curve", 0.1),
-        ("phi_start", "rad", "rotor angle at the start", 0.0),
-        ("w_start", "rad/s", "rotor speed at the start", 31.33),
-        ("max_internal_step", "s", "largest internal RK4 step within one communication step", 2e-5),
-    )
-    OUTPUTS = (
-        ("phi", "rad", "rotor angle"),
-        ("w", "rad/s", "rotor speed"),
-        ("tau_em", "N.m", "electromagnetic torque (Kloss curve at the rotor speed)"),
-        ("P_em", "W", "mechanical power of the electromagnetic torque, tau_em * w"),
-    )
+    CONTRACT = INDUCTION_MOTOR
+    INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH = contract_tables(INDUCTION_MOTOR)
     STATE = ("phi", "w")
-
-    def check_parameters(self, p):
-        return (check_range("J", p["J"], 0.0, 1e4, "kg.m2")
-                or check_range("omega_sync", p["omega_sync"], 0.0, 1e4, "rad/s")
-                or check_range("T_breakdown", p["T_breakdown"], 0.0, 1e7, "N.m")
-                or check_range("s_breakdown", p["s_breakdown"], 0.0, 1.0, "1", hi_open=False)
-                or check_range("max_internal_step", p["max_internal_step"], 0.0, 1.0, "s", hi_open=False))
 
     @staticmethod
     def torque(w, p):

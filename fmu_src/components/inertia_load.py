@@ -17,36 +17,16 @@ from __future__ import annotations
 
 import math
 
-from .fmi_common import Component, check_range, rk4
+from .fmi_common import Component, contract_tables, rk4
+from .fmu_contract import INERTIA_LOAD
 
 
 class InertiaLoad(Component):
     """Driven inertia with viscous and quadratic (pump/fan) load torque, shaft torque input."""
 
-    INPUTS = (
-        ("tau", "N.m", "torque of the coupling shaft on the load (positive drives it)", 0.0),
-    )
-    PARAMETERS = (
-        ("J", "kg.m2", "moment of inertia of the driven machine", 5.0),
-        ("k_v", "N.m.s/rad", "viscous load coefficient", 0.0),
-        ("k_q", "N.m.s2/rad2", "quadratic (pump/fan) load coefficient", 36.0),
-        ("phi_start", "rad", "angle at the start", 0.0),
-        ("w_start", "rad/s", "speed at the start", 9.5),
-        ("max_internal_step", "s", "largest internal RK4 step within one communication step", 2e-5),
-    )
-    OUTPUTS = (
-        ("phi", "rad", "angle"),
-        ("w", "rad/s", "speed"),
-        ("tau_load", "N.m", "load torque of the driven machine, k_v w + k_q w |w|"),
-        ("P_load", "W", "power absorbed by the driven machine, tau_load * w"),
-    )
+    CONTRACT = INERTIA_LOAD
+    INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH = contract_tables(INERTIA_LOAD)
     STATE = ("phi", "w")
-
-    def check_parameters(self, p):
-        return (check_range("J", p["J"], 0.0, 1e5, "kg.m2")
-                or check_range("k_v", p["k_v"], 0.0, 1e7, "N.m.s/rad", lo_open=False)
-                or check_range("k_q", p["k_q"], 0.0, 1e7, "N.m.s2/rad2", lo_open=False)
-                or check_range("max_internal_step", p["max_internal_step"], 0.0, 1.0, "s", hi_open=False))
 
     @staticmethod
     def load_torque(w, p):

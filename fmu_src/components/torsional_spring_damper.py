@@ -15,32 +15,15 @@ Typical values: a solid steel shaft of diameter D and length L has k = G pi D^4 
 """
 from __future__ import annotations
 
-from .fmi_common import Component, check_range
+from .fmi_common import Component, contract_tables
+from .fmu_contract import TORSIONAL_SPRING_DAMPER
 
 
 class TorsionalSpringDamper(Component):
     """Torsional spring-damper between flanges a and b (torque from a to b)."""
 
-    INPUTS = (
-        ("phi_a", "rad", "angle of flange a (driving side)", 0.0),
-        ("w_a", "rad/s", "speed of flange a", 0.0),
-        ("phi_b", "rad", "angle of flange b (driven side)", 0.0),
-        ("w_b", "rad/s", "speed of flange b", 0.0),
-    )
-    PARAMETERS = (
-        ("k", "N.m/rad", "torsional stiffness", 2e4),
-        ("d", "N.m.s/rad", "torsional damping", 10.0),
-        ("phi_rel0", "rad", "unstrained twist phi_a - phi_b", 0.0),
-    )
-    OUTPUTS = (
-        ("tau", "N.m", "torque transmitted from flange a to flange b"),
-        ("P_loss", "W", "power dissipated by the damper, d (w_a - w_b)^2"),
-    )
-    FEEDTHROUGH = {"tau": ("phi_a", "w_a", "phi_b", "w_b"), "P_loss": ("w_a", "w_b")}
-
-    def check_parameters(self, p):
-        return (check_range("k", p["k"], 0.0, 1e10, "N.m/rad")
-                or check_range("d", p["d"], 0.0, 1e8, "N.m.s/rad", lo_open=False))
+    CONTRACT = TORSIONAL_SPRING_DAMPER
+    INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH = contract_tables(TORSIONAL_SPRING_DAMPER)
 
     def outputs(self, p):
         dw = self.w_a - self.w_b

@@ -1,0 +1,246 @@
+"""C-level tests of the native FMUs: conformance under the sanitizers, a plain C host.
+
+* ``tests/native/conformance.c`` is compiled together with each FMU's own sources (from
+  the FMU's ``sources/`` folder, so exactly what the FMU ships) under AddressSanitizer and
+  UndefinedBehaviorSanitizer with ``-fno-sanitize-recover=all``: it checks the FMI 2.0
+  co-simulation state machine, value access, bad parameters and inputs, step arguments,
+  bounded work, FMU state rollback and (de)serialization (with damaged and forged blobs),
+  tampered resources, reset, independence of instances (also on threads) and logging,
+  and exits nonzero at the first failed check or at any sanitizer report. The same
+  compile uses ``-Wall -Wextra -pedantic``; the FMU's sources must give no warning.
+* ``tests/native/host.c`` is a plain C importer (dlopen, no Python): it runs the paper
+  case for 1 s at 1 ms and reports the real-time factor.
+* The FMU's shared library must not import any Python symbol (``nm -D``).
+
+Everything is compiled once per session (the FMUs come from the session fixtures of
+``conftest.py``); the C runs take well under a second each. Tolerances: the C checks
+compare results bit for bit (see conformance.c); the host's outputs must be finite and
+physically plausible (below).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shlex
+import shutil
+import subprocess
+import zipfile
+import xml.etree.ElementTree as ET
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from gearmodel.fmu_native import find_compiler
+
+NATIVE_TESTS = Path(__file__).resolve().parent / "native"
+CONFORMANCE_C = NATIVE_TESTS / "conformance.c"
+HOST_C = NATIVE_TESTS / "host.c"
+MODELS = ("HelicalGearPair", "InductionMotor", "TorsionalSpringDamper", "InertiaLoad")
+COMPONENTS = MODELS[1:]
+
+#: The sanitizers. GCC does not include float-cast-overflow in -fsanitize=undefined
+#: (clang does); it is added because a NaN cast to an index is exactly the kind of bug
+#: the bad-input checks look for.
+SANITIZE = ("-fsanitize=address,undefined", "-fsanitize=float-cast-overflow", "-fno-sanitize-recover=all",
+            "-g", "-O1")
+#: The FMU's own language and warning flags (gearmodel.fmu_native.CFLAGS); no FP
+#: contraction, as in the shipped binary, so the sanitized build does the same arithmetic.
+STRICT = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-ffp-contract=off")
+WARNING = re.compile(r"^(?P<file>[^:\n]+):\d+:(?:\d+:)? warning: ", re.M)
+
+#: Bugs the conformance driver found in the C sources (reported with a proposed patch,
+#: not fixed yet); `conformance --known-bugs` checks them. Strict: once fixed, the xfail
+#: turns into a failure that asks for this marker to be removed.
+KNOWN_BUGS = (
+    "fmi2_glue.c accepts a forged FMU state (valid checksum) whose machine field has two state bits; "
+    "a refused fmi2DeSerializeFMUstate overwrites the caller's existing FMU state; "
+    "HelicalGearPair: a diverging step (e.g. k_bearing = 1e-300, inside the contract range) casts NaN to an "
+    "int table index in lookup() and reads far out of bounds (crash)")
+
+
+def _run(cmd, timeout, env=None):
+    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def _show(proc) -> str:
+    return f"exit code {proc.returncode}\n--- stdout\n{proc.stdout[-20000:]}\n--- stderr\n{proc.stderr[-20000:]}"
+
+
+# ---------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="session")
+def cc() -> list:
+    compiler = find_compiler()
+    if compiler is None:
+        pytest.skip("no C compiler on PATH (set CC or install cc/gcc/clang): the native FMU tests need one")
+    return shlex.split(compiler)
+
+
+@pytest.fixture(scope="session")
+def work(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("native_c")
+
+
+@pytest.fixture(scope="session")
+def sanitizer_env(cc, work) -> dict:
+    """The environment for sanitized runs; skips if the compiler cannot build with the
+    sanitizers (e.g. no libasan/libubsan installed)."""
+    probe = work / "probe.c"
+    probe.write_text("#include <stdlib.h>\nint main(void) { char *p = malloc(8); p[0] = 1; free(p); return 0; }\n")
+    exe = work / "probe"
+    proc = _run([*cc, *SANITIZE, str(probe), "-o", str(exe)], timeout=120)
+    if proc.returncode != 0:
+        pytest.skip(f"{' '.join(cc)} cannot build with {' '.join(SANITIZE)}:\n{proc.stderr[-2000:]}")
+    env = dict(os.environ)
+    env.setdefault("ASAN_OPTIONS", "detect_leaks=1:detect_stack_use_after_return=1:check_initialization_order=1")
+    env.setdefault("UBSAN_OPTIONS", "print_stacktrace=1:halt_on_error=1")
+    run = _run([exe], timeout=60, env=env)
+    if run.returncode != 0 and "LeakSanitizer has encountered a fatal error" in run.stderr:
+        # LeakSanitizer cannot run under ptrace (some sandboxes, debuggers); keep ASan/UBSan.
+        env["ASAN_OPTIONS"] = env["ASAN_OPTIONS"].replace("detect_leaks=1", "detect_leaks=0")
+        run = _run([exe], timeout=60, env=env)
+    if run.returncode != 0:
+        pytest.skip(f"sanitized programs do not run here:\n{run.stderr[-2000:]}")
+    return env
+
+
+@pytest.fixture(scope="session")
+def extracted(cc, work, request) -> dict:
+    """{model name: directory of its extracted FMU}."""
+    fmus = {"HelicalGearPair": request.getfixturevalue("native_fmu"),
+            **request.getfixturevalue("native_components")}
+    out = {}
+    for name in MODELS:
+        d = work / "fmu" / name
+        with zipfile.ZipFile(fmus[name]) as z:
+            z.extractall(d)
+        out[name] = d
+    return out
+
+
+def source_files(fmu_dir: Path) -> list:
+    """The C files the FMU lists in modelDescription.xml (CoSimulation/SourceFiles, FMI 2.0
+    4.3.1): what an importer compiles (fmi2_glue.c sha256.c dense.c <unit(s)> fmu_config.c)."""
+    root = ET.parse(fmu_dir / "modelDescription.xml").getroot()
+    files = [f.get("name") for f in root.findall("./CoSimulation/SourceFiles/File")]
+    assert files and "fmu_config.c" in files and "fmi2_glue.c" in files, files
+    return files
+
+
+def _conformance_cmd(cc, fmu_dir: Path, exe: Path) -> list:
+    src = fmu_dir / "sources"
+    return [*cc, *STRICT, *SANITIZE, "-pthread", "-I", str(src), str(CONFORMANCE_C),
+            *(str(src / f) for f in source_files(fmu_dir)), "-lm", "-o", str(exe)]
+
+
+@pytest.fixture(scope="session")
+def builds(cc, work, extracted, sanitizer_env) -> dict:
+    """The conformance driver compiled against each FMU's sources, in parallel:
+    {model: (executable, compiler process, sources dir)}."""
+    def build(model):
+        src = extracted[model] / "sources"
+        exe = work / f"conformance_{model}"
+        return model, (exe, _run(_conformance_cmd(cc, extracted[model], exe), timeout=300), src)
+
+    with ThreadPoolExecutor(max_workers=max(2, os.cpu_count() or 2)) as pool:
+        return dict(pool.map(build, MODELS))
+
+
+@pytest.fixture(scope="session")
+def host(cc, work) -> tuple:
+    """The plain C host, compiled strictly (C99, all warnings)."""
+    exe = work / "host"
+    proc = _run([*cc, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", str(HOST_C), "-ldl", "-o", str(exe)],
+                timeout=120)
+    return exe, proc
+
+
+def _built(builds, model):
+    exe, proc, src = builds[model]
+    assert proc.returncode == 0, f"compiling the conformance driver for {model} failed:\n{proc.stderr[-20000:]}"
+    return exe
+
+
+# ---------------------------------------------------------------------- tests
+@pytest.mark.parametrize("model", MODELS)
+def test_conformance_under_sanitizers(model, builds, extracted, sanitizer_env, tmp_path):
+    """Every check of conformance.c passes, with no sanitizer report (exit code 0)."""
+    exe = _built(builds, model)
+    proc = _run([exe, extracted[model], tmp_path], timeout=120, env=sanitizer_env)
+    assert proc.returncode == 0, f"conformance of {model} failed:\n{_show(proc)}"
+    assert re.search(r"^all \d+ checks passed", proc.stdout, re.M), _show(proc)
+    assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, _show(proc)
+
+
+@pytest.mark.xfail(strict=True, reason="known bugs in the C sources (reported): " + KNOWN_BUGS)
+@pytest.mark.parametrize("model", MODELS)
+def test_known_bugs(model, builds, extracted, sanitizer_env, tmp_path):
+    exe = _built(builds, model)
+    proc = _run([exe, extracted[model], tmp_path, "--known-bugs"], timeout=120, env=sanitizer_env)
+    assert proc.returncode == 0, f"known-bug checks of {model}:\n{_show(proc)}"
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_no_warnings_from_fmu_sources(model, builds):
+    """The strict compile (-std=c99 -Wall -Wextra -pedantic, plus the sanitizers' analysis)
+    gives no warning in the FMU's own sources, nor in the driver."""
+    _built(builds, model)
+    _, proc, src = builds[model]
+    warned = {Path(m.group("file")).resolve() for m in WARNING.finditer(proc.stderr)}
+    in_fmu = sorted(str(f) for f in warned if f.is_relative_to(src.resolve()))
+    assert not in_fmu, f"warnings in the FMU's sources {in_fmu}:\n{proc.stderr}"
+    assert not warned, f"warnings in the conformance driver:\n{proc.stderr}"
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_shared_library_links_no_python(model, extracted):
+    """`nm -D --undefined-only`: no Py symbol, only the C library (libc, libm); the library
+    exports the fmi2 functions only."""
+    nm = shutil.which("nm")
+    if nm is None:
+        pytest.skip("nm (binutils) is not installed")
+    so = extracted[model] / "binaries" / "linux64" / f"{model}.so"
+    proc = _run([nm, "-D", "--undefined-only", so], timeout=60)
+    assert proc.returncode == 0, _show(proc)
+    symbols = [line.split() for line in proc.stdout.splitlines() if line.strip()]
+    names = [s[-1] for s in symbols]
+    python = [n for n in names if n.split("@")[0].lstrip("_").startswith("Py")]
+    assert not python, f"{so.name} imports Python symbols: {python}"
+    # Versioned symbols must come from glibc (libc/libm); unversioned ones may only be the
+    # toolchain's weak hooks (_ITM_*, __gmon_start__, ...).
+    foreign = [" ".join(s) for s in symbols
+               if ("@" in s[-1] and not s[-1].split("@")[-1].startswith("GLIBC_"))
+               or ("@" not in s[-1] and s[0] != "w")]
+    assert not foreign, f"{so.name} imports symbols not from libc/libm: {foreign}"
+    readelf = shutil.which("readelf")
+    if readelf is not None:
+        dyn = _run([readelf, "-d", so], timeout=60).stdout
+        needed = set(re.findall(r"\(NEEDED\)\s+Shared library: \[([^\]]+)\]", dyn))
+        assert needed <= {"libc.so.6", "libm.so.6"}, f"{so.name} needs {sorted(needed)}"
+    exported = _run([nm, "-D", "--defined-only", so], timeout=60).stdout.split()
+    functions = [w for w in exported if re.fullmatch(r"[A-Za-z_]\w*", w) and len(w) > 1]
+    assert functions and all(f.startswith("fmi2") for f in functions), f"{so.name} exports {functions}"
+
+
+def test_plain_c_host(host, extracted):
+    """The plain C host runs the paper case (1 s at 1 ms, start values) with fmi2OK throughout."""
+    exe, proc = host
+    assert proc.returncode == 0, f"compiling host.c failed:\n{proc.stderr}"
+    assert not WARNING.search(proc.stderr), f"host.c compiled with warnings:\n{proc.stderr}"
+    run = _run([exe, extracted["HelicalGearPair"]], timeout=60)
+    assert run.returncode == 0, f"host failed:\n{_show(run)}"
+    values = dict(re.findall(r"^(theta1|omega1|F_mesh) = (\S+)$", run.stdout, re.M))
+    assert set(values) == {"theta1", "omega1", "F_mesh"}, _show(run)
+    theta1, omega1, f_mesh = (float(values[k]) for k in ("theta1", "omega1", "F_mesh"))
+    assert all(math.isfinite(v) for v in (theta1, omega1, f_mesh)), _show(run)
+    # Plausibility of the paper case (the build balances T2 against T1, so the pinion
+    # keeps its start speed 31.56 rad/s; the speed ripple is ~0.1 %): 1 % on omega1 and on
+    # theta1 / 1 s, and a compressive mesh force.
+    assert omega1 == pytest.approx(31.56, rel=0.01) and theta1 == pytest.approx(31.56, rel=0.01), _show(run)
+    assert f_mesh > 0.0, _show(run)
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert report["steps"] == 1000 and report["sim_s"] == 1.0, report
+    assert report["rtf"] is None or report["rtf"] > 0.0, report
+    print(f"plain C host: real-time factor {report['rtf']} ({report['wall_s']} s wall for 1 s)")
