@@ -236,3 +236,22 @@ def test_invalid_parameter_fails_initialization_with_an_error(native):
         inst.fmu.exitInitializationMode()
     assert any("mu=0.31" in m for _, m in inst.messages)
     inst.fmu.freeInstance()
+
+
+def test_win64_binary_where_mingw_is_installed(native_fmu, tmp_path):
+    """With x86_64-w64-mingw32-gcc on PATH the FMU also carries a win64 DLL (compiled without
+    warnings, as every native build) that exports the FMI functions and imports only the
+    Windows C runtime and kernel."""
+    import shutil
+    import subprocess
+    if not shutil.which("x86_64-w64-mingw32-gcc") or not shutil.which("x86_64-w64-mingw32-objdump"):
+        pytest.skip("no MinGW-w64 cross compiler installed (apt-get install gcc-mingw-w64-x86-64)")
+    with zipfile.ZipFile(native_fmu) as zf:
+        dll = tmp_path / "HelicalGearPair.dll"
+        dll.write_bytes(zf.read("binaries/win64/HelicalGearPair.dll"))
+    dump = subprocess.run(["x86_64-w64-mingw32-objdump", "-p", str(dll)], capture_output=True, text=True,
+                          check=True).stdout
+    imports = {line.split(":")[1].strip().lower() for line in dump.splitlines() if "DLL Name" in line}
+    assert imports <= {"kernel32.dll", "msvcrt.dll"}, imports
+    for name in ("fmi2Instantiate", "fmi2DoStep", "fmi2SerializeFMUstate", "fmi2GetReal"):
+        assert name in dump

@@ -174,7 +174,7 @@ def test_conformance_under_sanitizers(model, builds, extracted, sanitizer_env, t
     assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, _show(proc)
 
 
-@pytest.mark.xfail(strict=True, reason="known bugs in the C sources (reported): " + KNOWN_BUGS)
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="known bugs in the C sources (reported): " + KNOWN_BUGS)
 @pytest.mark.parametrize("model", MODELS)
 def test_known_bugs(model, builds, extracted, sanitizer_env, tmp_path):
     exe = _built(builds, model)

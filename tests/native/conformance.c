@@ -592,6 +592,8 @@ static void invalid_parameters(void) {
     accept_init("mu", 0.0);
 }
 
+static unsigned char *serialize(fmi2Component c, fmi2FMUstate s, size_t *n);
+
 /* A rejected input at step time: fmi2Discard, outputs and time unchanged; then the
  * instance is in stepFailed, where fmi2SetReal and fmi2DoStep are errors (FMI 2.0
  * 4.2.4), and fmi2SetFMUstate of an earlier state brings it back. The continued run
@@ -599,8 +601,10 @@ static void invalid_parameters(void) {
 static void bad_input(fmi2ValueReference vr, double bad, int mode, const double *ref_after) {
     DECLARE_LOG(log);
     fmi2Component c = instantiate(&log, "bad-input");
-    fmi2FMUstate s = NULL;
+    fmi2FMUstate s = NULL, p = NULL;
     double before_vals[256], after_vals[256], t0;
+    unsigned char *blob_before, *blob_after;
+    size_t n, x_at = OFF_X(NV), x_len = 8 * model_n_states();
     int before;
     initialize(c);
     run(c, 0, 5, drive_value);
@@ -608,12 +612,25 @@ static void bad_input(fmi2ValueReference vr, double bad, int mode, const double 
     CHECK(fmi2SetReal(c, &vr, 1, &bad) == fmi2OK, "  ... fmi2SetReal of the bad value is accepted (checked by the step)");
     get_all(c, before_vals);
     t0 = last_successful_time(c);
+    fmi2GetFMUstate(c, &p);
+    blob_before = serialize(c, p, &n);
     before = log.count;
     CHECK(fmi2DoStep(c, 5 * H, H, fmi2False) == fmi2Discard && logged(&log, before, fmi2Discard, fmu_variables[vr].name),
           "  ... fmi2DoStep: fmi2Discard, logged (%s)", log.message);
     get_all(c, after_vals);
     CHECK(outputs_equal(before_vals, after_vals) && last_successful_time(c) == t0,
           "  ... the outputs and the time are unchanged (bit-identical)");
+    /* The state vector itself (not all of it is an output): compare the serialized time
+     * and x of the FMU states before and after the refused step. */
+    fmi2GetFMUstate(c, &p);
+    blob_after = serialize(c, p, &n);
+    CHECK(memcmp(blob_before + OFF_TIME, blob_after + OFF_TIME, 8) == 0
+          && memcmp(blob_before + x_at, blob_after + x_at, x_len) == 0,
+          "  ... and so is the state vector x (%lu doubles, bit-identical in the serialized state)",
+          (unsigned long)model_n_states());
+    free(blob_before);
+    free(blob_after);
+    fmi2FreeFMUstate(c, &p);
     if (mode == 0) {
         CHECK(fmi2SetReal(c, &drive_vr, 1, &drive_value) == fmi2Error, "  ... fmi2SetReal in stepFailed: fmi2Error");
     } else {
@@ -881,7 +898,7 @@ static void forged_states(void) {
     fmi2Component c = instantiate(&log, "forge");
     fmi2FMUstate s = NULL;
     unsigned char *blob, *m;
-    size_t n, nv = NV, nx = model_n_states(), theta1 = must_vr("theta1"), mu = must_vr("mu");
+    size_t n, nv = NV, theta1 = must_vr("theta1"), mu = must_vr("mu");
     double nan = NAN, v;
     section("forged FMU states (valid checksum, inconsistent content): fmi2Error");
     initialize(c);
@@ -905,7 +922,6 @@ static void forged_states(void) {
     FORGE((v = 0.31, memcpy(m + OFF_VALUES + 8 * mu, &v, 8), memcpy(m + OFF_FIXED(nv) + 8 * mu, &v, 8)),
           "parameter mu = 0.31 (above the table)");
 #undef FORGE
-    (void)nx;
     CHECK(fmi2DeSerializeFMUstate(c, (const fmi2Byte *)blob, n, &s) == fmi2OK && fmi2SetFMUstate(c, s) == fmi2OK
           && run(c, 10, 2, drive_value), "the genuine blob is still accepted afterwards");
     fmi2FreeFMUstate(c, &s);
