@@ -33,6 +33,13 @@
 #include "model.h"
 #include "sha256.h"
 
+/* The per-sub-step helpers are inlined into the stepper's loop. */
+#if defined(__GNUC__)
+#define HOT_INLINE static inline __attribute__((always_inline))
+#else
+#define HOT_INLINE static inline
+#endif
+
 /* Value references: the order of gearmodel/fmu_contract.py HELICAL_GEAR_PAIR. */
 enum {
     VR_T1, VR_T2, VR_MU, VR_C_MESH, VR_K_BEARING, VR_C_BEARING, VR_M1, VR_M2, VR_J1, VR_J2, VR_OMEGA1_START,
@@ -274,7 +281,7 @@ static void row_at_mu(const Model *m, const double *a, double *v, double *dv) {
 
 /* Python's a % 1.0, in [0, 1]: a - floor(a) is the same exactly rounded value as
  * Python's fmod-and-add (both are one rounding of the exact a - floor(a)). */
-static double pymod1(double a) {
+HOT_INLINE double pymod1(double a) {
     double f;
     if (!(fabs(a) < 4.5e15)) return a - floor(a);   /* beyond the exact range of the cast */
     f = (double)(long long)a;                        /* truncation; floor for a >= 0 */
@@ -283,7 +290,7 @@ static double pymod1(double a) {
 }
 
 /* tanh, with the saturated range written out: libm's tanh is exactly +-1 there. */
-static double tanh_fast(double x) { return x > 22.0 ? 1.0 : x < -22.0 ? -1.0 : tanh(x); }
+HOT_INLINE double tanh_fast(double x) { return x > 22.0 ? 1.0 : x < -22.0 ? -1.0 : tanh(x); }
 
 int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     double kk[36], t_mesh, lam;
@@ -531,7 +538,7 @@ static const Propagator *propagator(Model *m, double h) {
 
 /* ------------------------------------------------------------------ mesh law */
 /* Table index and weight at pinion angle th (the stepper's lookup, th / pitch as th * ip). */
-static void lookup(const Model *m, double pos, int *idx, double *wt) {
+HOT_INLINE void lookup(const Model *m, double pos, int *idx, double *wt) {
     int n = m->n_phase, i;
     if (m->uniform) {
         double v = pymod1(pos - m->ph0) * n;
@@ -563,7 +570,7 @@ static void lookup(const Model *m, double pos, int *idx, double *wt) {
 
 /* The varying inputs of the exponential integrator: (r, mu' F fric_n, mu' F fric_l1,
  * mu' F fric_l2), r = F - k0 delta - c_m delta_dot (gearmodel.dynamics._mesh_inputs). */
-static void mesh_inputs(const Model *m, double delta, double ddot, double th, double thd, double ip, double *u) {
+HOT_INLINE void mesh_inputs(const Model *m, double delta, double ddot, double th, double thd, double ip, double *u) {
     int i;
     double w, f, mf;
     const double *sg;
