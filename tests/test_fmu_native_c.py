@@ -51,14 +51,12 @@ SANITIZE = ("-fsanitize=address,undefined", "-fsanitize=float-cast-overflow", "-
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-pedantic", "-ffp-contract=off")
 WARNING = re.compile(r"^(?P<file>[^:\n]+):\d+:(?:\d+:)? warning: ", re.M)
 
-#: Bugs the conformance driver found in the C sources (reported with a proposed patch,
-#: not fixed yet); `conformance --known-bugs` checks them. Strict: once fixed, the xfail
-#: turns into a failure that asks for this marker to be removed.
-KNOWN_BUGS = (
-    "fmi2_glue.c accepts a forged FMU state (valid checksum) whose machine field has two state bits; "
-    "a refused fmi2DeSerializeFMUstate overwrites the caller's existing FMU state; "
-    "HelicalGearPair: a diverging step (e.g. k_bearing = 1e-300, inside the contract range) casts NaN to an "
-    "int table index in lookup() and reads far out of bounds (crash)")
+#: Bugs the conformance driver found in the C sources, fixed; `conformance --known-bugs`
+#: keeps checking them (regression tests).
+FIXED_BUGS = (
+    "fmi2_glue.c accepted a forged FMU state whose machine field has two state bits",
+    "a refused fmi2DeSerializeFMUstate overwrote the caller's existing FMU state",
+    "HelicalGearPair: a diverging step (k_bearing = 1e-300) cast NaN to a table index in lookup()")
 
 
 def _run(cmd, timeout, env=None):
@@ -174,9 +172,9 @@ def test_conformance_under_sanitizers(model, builds, extracted, sanitizer_env, t
     assert "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, _show(proc)
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="known bugs in the C sources (reported): " + KNOWN_BUGS)
 @pytest.mark.parametrize("model", MODELS)
-def test_known_bugs(model, builds, extracted, sanitizer_env, tmp_path):
+def test_fixed_bugs_stay_fixed(model, builds, extracted, sanitizer_env, tmp_path):
+    """`conformance --known-bugs`: the checks of the bugs in FIXED_BUGS."""
     exe = _built(builds, model)
     proc = _run([exe, extracted[model], tmp_path, "--known-bugs"], timeout=120, env=sanitizer_env)
     assert proc.returncode == 0, f"known-bug checks of {model}:\n{_show(proc)}"

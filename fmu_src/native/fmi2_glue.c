@@ -543,9 +543,11 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
             log_message(in, fmi2Warning, "%s", warning);
         }
         if (model_step(in->model, in->values, t, h, in->x, in->x_new, msg, sizeof msg) == 0) {
+            int finite = all_finite(in->x_new, in->nx);
             memcpy(in->scratch, in->values, fmu_n_variables * sizeof(double));
-            model_outputs(in->model, in->values, in->x_new, in->scratch);
-            if (all_finite(in->x_new, in->nx) && all_finite(in->scratch, fmu_n_variables)) {
+            /* the model's outputs are only defined for a finite state */
+            if (finite) model_outputs(in->model, in->values, in->x_new, in->scratch);
+            if (finite && all_finite(in->scratch, fmu_n_variables)) {
                 double *swap = in->x;
                 in->x = in->x_new;
                 in->x_new = swap;
@@ -663,7 +665,11 @@ static void snapshot_take(const Instance *in, Snapshot *s) {
 /* Is the snapshot a state this FMU can be in? Re-derives what can be re-derived: the
  * model prepared for its parameters, and the outputs of its state. */
 static int snapshot_consistent(Instance *in, const Snapshot *s, char *msg, size_t len) {
-    if (!(s->machine & ST_ANY_LIVE)) {
+    switch (s->machine) {   /* exactly one live state (a bit set of two would allow both) */
+    case ST_INSTANTIATED: case ST_INIT: case ST_STEP_COMPLETE: case ST_STEP_FAILED: case ST_TERMINATED:
+    case ST_ERROR:
+        break;
+    default:
         snprintf(msg, len, "the state machine state %d is not a valid one", s->machine);
         return 0;
     }
@@ -694,6 +700,17 @@ static int snapshot_consistent(Instance *in, const Snapshot *s, char *msg, size_
         }
     }
     return 1;
+}
+
+static void snapshot_copy(const Instance *in, Snapshot *dst, const Snapshot *src) {
+    dst->machine = src->machine;
+    dst->initialized = src->initialized;
+    dst->warned = src->warned;
+    dst->time = src->time;
+    dst->start_time = src->start_time;
+    memcpy(dst->values, src->values, fmu_n_variables * sizeof(double));
+    memcpy(dst->fixed, src->fixed, fmu_n_variables * sizeof(double));
+    memcpy(dst->x, src->x, in->nx * sizeof(double));
 }
 
 static void snapshot_restore(Instance *in, const Snapshot *s) {
@@ -814,10 +831,12 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     char guid[GUID_FIELD], msg[MSG_LEN];
     size_t n, off, nv = fmu_n_variables;
     uint32_t flags;
-    Snapshot *s;
-    int own;
+    Snapshot *s, *old;
     if (in == NULL) return fmi2Error;
     if (FMUstate == NULL) return fail(in, "fmi2DeSerializeFMUstate: FMUstate is NULL%s", "");
+    old = (Snapshot *)*FMUstate;
+    if (old != NULL && old->tag != SNAPSHOT_TAG)
+        return fail(in, "fmi2DeSerializeFMUstate: *FMUstate is not a state of this FMU%s", "");
     n = serialized_size(in);
     if (p == NULL || size != n) {
         snprintf(msg, sizeof msg, "%lu bytes instead of %lu (truncated or another FMU's)", (unsigned long)size,
@@ -837,10 +856,9 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
         return fail(in, "fmi2DeSerializeFMUstate: state refused: %s", "its checksum does not match (corrupted)");
     flags = get_u32(p + 20);
     if (flags > 3u) return fail(in, "fmi2DeSerializeFMUstate: state refused: %s", "malformed flags");
-    own = *FMUstate == NULL;
-    s = own ? snapshot_new(in) : (Snapshot *)*FMUstate;
+    /* Decoded into a new snapshot: a refused blob must not damage the caller's state. */
+    s = snapshot_new(in);
     if (s == NULL) return fail(in, "fmi2DeSerializeFMUstate: out of memory%s", "");
-    if (s->tag != SNAPSHOT_TAG) return fail(in, "fmi2DeSerializeFMUstate: *FMUstate is not a state of this FMU%s", "");
     s->machine = (int)get_u32(p + 16);
     s->initialized = (int)(flags & 1u);
     s->warned = (flags & 2u) ? 1 : 0;
@@ -852,11 +870,15 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     memcpy(s->x, p + off, in->nx * sizeof(double));
     msg[0] = '\0';
     if (!snapshot_consistent(in, s, msg, sizeof msg)) {
-        if (own) {
-            s->tag = 0;
-            in->release(s);
-        }
+        s->tag = 0;
+        in->release(s);
         return fail(in, "fmi2DeSerializeFMUstate: state refused: %s", msg);
+    }
+    if (old != NULL) {   /* the caller's state is reused (FMI 2.0 2.1.8): overwrite it */
+        snapshot_copy(in, old, s);
+        s->tag = 0;
+        in->release(s);
+        s = old;
     }
     *FMUstate = s;
     return fmi2OK;

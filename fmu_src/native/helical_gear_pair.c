@@ -542,6 +542,10 @@ HOT_INLINE void lookup(const Model *m, double pos, int *idx, double *wt) {
     int n = m->n_phase, i;
     if (m->uniform) {
         double v = pymod1(pos - m->ph0) * n;
+        /* A non-finite angle (a diverging step) gives NaN here; (int)NaN is undefined (INT_MIN
+         * on x86, an index far outside the rows). Any valid index will do: the glue refuses
+         * the non-finite state after the step. */
+        if (!(v >= 0.0)) v = 0.0;
         i = (int)v;
         if (i >= n) i = n - 1;
         *idx = i;

@@ -110,6 +110,7 @@ static int same_bits(const double *a, const double *b, size_t n) { return memcmp
  * be given back by fmi2FreeInstance / fmi2FreeFMUstate (LeakSanitizer covers the rest). */
 static pthread_mutex_t mem_lock = PTHREAD_MUTEX_INITIALIZER;
 static long mem_live, mem_total;
+static long bad_messages;   /* messages with '%' or a wrong instance name, any instance */
 
 static void *counting_calloc(size_t n, size_t size) {
     void *p = calloc(n, size);
@@ -161,6 +162,11 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     snprintf(log->message, sizeof log->message, "%s", message != NULL ? message : "(null)");
     if (message != NULL && strchr(message, '%') != NULL) log->bad_text++;
     if (log->expect_name != NULL && (instance == NULL || strcmp(instance, log->expect_name) != 0)) log->bad_instance++;
+    if (log->bad_text > 0 || log->bad_instance > 0) {   /* over all instances, checked at the end */
+        pthread_mutex_lock(&mem_lock);
+        bad_messages++;
+        pthread_mutex_unlock(&mem_lock);
+    }
 }
 
 /* A Log initialised in its definition (the callback struct has const members). */
@@ -260,11 +266,12 @@ static int run(fmi2Component c, int k0, int n, double drive) {
     return 1;
 }
 
-/* A fresh instance initialised with the start values and run for n steps: its values. */
-static void reference(int n, double drive, double *out) {
+/* A fresh instance initialised with the start values (or with one value `vr` = `v`
+ * set in initialization mode, vr >= 0) and run for n steps: its values. */
+static void reference_with(int vr, double v, int n, double drive, double *out) {
     DECLARE_LOG(log);
     fmi2Component c = instantiate(&log, "reference");
-    initialize(c);
+    initialize_with(c, vr, v);
     if (!run(c, 0, n, drive)) {
         printf("FAIL      the reference run failed: %s\n", log.message);
         exit(1);
@@ -272,6 +279,8 @@ static void reference(int n, double drive, double *out) {
     get_all(c, out);
     fmi2FreeInstance(c);
 }
+
+static void reference(int n, double drive, double *out) { reference_with(-1, 0.0, n, drive, out); }
 
 /* Outputs only (a rejected step may leave an input at the rejected value). */
 static int outputs_equal(const double *a, const double *b) {
@@ -965,7 +974,8 @@ static void reset(void) {
 
 /* ------------------------------------------------------------------ independence, threads */
 typedef struct {
-    double drive;
+    int par;            /* a parameter set in initialization mode (-1: none) */
+    double par_value, drive;
     int steps;
     double out[256];
     int ok;
@@ -977,8 +987,11 @@ static void *job_run(void *arg) {
     fmi2Component c = instantiate_as(&log, "thread", 1);
     j->ok = 0;
     if (c == NULL) return NULL;
+    fmi2ValueReference par = (fmi2ValueReference)j->par;
     if (fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) == fmi2OK
-        && fmi2EnterInitializationMode(c) == fmi2OK && fmi2ExitInitializationMode(c) == fmi2OK
+        && fmi2EnterInitializationMode(c) == fmi2OK
+        && (j->par < 0 || fmi2SetReal(c, &par, 1, &j->par_value) == fmi2OK)
+        && fmi2ExitInitializationMode(c) == fmi2OK
         && run(c, 0, j->steps, j->drive) && fmi2GetReal(c, ALL, NV, j->out) == fmi2OK)
         j->ok = 1;
     fmi2FreeInstance(c);
@@ -993,20 +1006,28 @@ static void independence(int steps) {
     Job jobs[4];
     pthread_t th[4];
     int k, i, ok = 1;
+    /* b has another input and another parameter (the first one, x 1.1, a valid value for
+     * every model): state or a prepared model shared between instances would show. */
+    int par = (int)first_of(VAR_PARAMETER);
+    double par_b = fmu_variables[par].start * 1.1;
     section("independence of instances");
     reference(steps, drive_value, ref_a);
-    reference(steps, drive_value * 0.5, ref_b);   /* other inputs: cross-talk would show */
+    reference_with(par, par_b, steps, drive_value * 0.5, ref_b);
     initialize(a);
-    initialize(b);
+    initialize_with(b, par, par_b);
     for (k = 0; k < steps && ok; k++)
         ok = run(a, k, 1, drive_value) && run(b, k, 1, drive_value * 0.5);
     get_all(a, va);
     get_all(b, vb);
     CHECK(ok && same_bits(va, ref_a, NV) && same_bits(vb, ref_b, NV),
-          "two instances stepped alternately (other inputs) each equal their run alone (bit-identical)");
+          "two instances stepped alternately (b: other %s and %s) each equal their run alone (bit-identical)",
+          fmu_variables[drive_vr].name, fmu_variables[par].name);
+    CHECK(!same_bits(ref_a, ref_b, NV), "  ... (and their results differ, so the check can see cross-talk)");
     fmi2FreeInstance(a);
     fmi2FreeInstance(b);
     for (i = 0; i < 4; i++) {
+        jobs[i].par = i % 2 ? par : -1;
+        jobs[i].par_value = par_b;
         jobs[i].drive = i % 2 ? drive_value * 0.5 : drive_value;
         jobs[i].steps = steps;
     }
@@ -1295,8 +1316,10 @@ int main(int argc, char **argv) {
         independence(is_gear ? 60 : 200);
         logging();
     }
-    section("memory");
+    section("memory and messages, over the whole run");
     CHECK(mem_total > 0 && mem_live == 0, "every block allocated through allocateMemory (%ld) was freed", mem_total);
+    CHECK(bad_messages == 0, "no message of any instance contained a '%%' or named another instance (%ld did)",
+          bad_messages);
     printf("all %d checks passed in %.2f s\n", n_checks, now_s() - t0);
     free(ALL);
     free((void *)resource_uri);
