@@ -168,6 +168,10 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
         for name, value in values.items():
             if not finite(value):
                 return f"parameter {name}={value!r} must be a finite number"
+        for variable in HELICAL_GEAR_PAIR.parameters:   # the ranges both backends enforce
+            problem = variable.problem(values[variable.name])
+            if problem is not None:
+                return problem
         if values["max_internal_step"] <= 0:
             return f"parameter max_internal_step={values['max_internal_step']!r} s must be > 0"
         mu_max = self._table.mu_max

@@ -120,7 +120,8 @@ HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bendin
     _in("T2", "N.m", "gear load torque (positive opposes the gear's rotation)"),
     _par("mu", "1", "tooth friction coefficient (within the mesh table's range)", lo=0.0, lo_open=False),
     _par("c_mesh", "N.s/m", "mesh damping along the tooth normal", lo=0.0, hi=1e8, lo_open=False),
-    _par("k_bearing", "N/m", "bearing stiffness (y and z, both gears)", lo=0.0, hi=1e13),
+    # below 1e4 N/m a 40 kg gear would hang at 2 Hz: no bearing (and 1e-300 overflows the step)
+    _par("k_bearing", "N/m", "bearing stiffness (y and z, both gears)", lo=1e4, hi=1e13, lo_open=False),
     _par("c_bearing", "N.s/m", "bearing damping (y and z, both gears)", lo=0.0, hi=1e9, lo_open=False),
     _par("m1", "kg", "pinion mass", lo=0.0, hi=1e5),
     _par("m2", "kg", "gear mass", lo=0.0, hi=1e5),

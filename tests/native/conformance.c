@@ -1229,8 +1229,7 @@ static void known_bugs(void) {
     unsigned char *blob, *m;
     size_t n;
     fmi2Status st;
-    double v[256];
-    section("known bugs (reported)");
+    section("fixed bugs (regressions)");
     /* 1. A forged state (valid checksum) whose machine field has two state bits is
      * accepted: the instance is then "instantiated and stepComplete" at once. */
     c = instantiate(&log, "machine");
@@ -1259,15 +1258,19 @@ static void known_bugs(void) {
     free(blob);
     /* last: without the fix it crashes the process */
     if (is_gear) {
-        /* 3. k_bearing = 1e-300 N/m is inside the contract range (0, 1e13): the static
-         * deflection is ~1e304 m, the first sub-step overflows to NaN, and lookup()
-         * casts NaN to int (undefined; INT_MIN on x86) and reads kv[INT_MIN]. */
+        /* 3. k_bearing = 1e-300 N/m: the static deflection would be ~1e304 m, the first
+         * sub-step overflow to NaN, and lookup() cast NaN to int (read kv[INT_MIN]). The
+         * contract now bounds k_bearing to [1e4, 1e13) N/m: initialization refuses it. The
+         * NaN guard in lookup() stays as a second line of defence. */
+        fmi2ValueReference kb = must_vr("k_bearing");
+        double tiny = 1e-300;
         c = instantiate(&log, "kb");
-        initialize_with(c, (int)must_vr("k_bearing"), 1e-300);
-        st = fmi2DoStep(c, 0.0, H, fmi2False);
-        get_all(c, v);
-        CHECK(st == fmi2Discard, "k_bearing = 1e-300 N/m (valid per contract): the diverging step is discarded, "
-              "no crash (status %d)", (int)st);
+        st = fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+        if (st == fmi2OK) st = fmi2EnterInitializationMode(c);
+        if (st == fmi2OK) st = fmi2SetReal(c, &kb, 1, &tiny);
+        if (st == fmi2OK) st = fmi2ExitInitializationMode(c);
+        CHECK(st == fmi2Error && strstr(log.message, "k_bearing") != NULL,
+              "k_bearing = 1e-300 N/m: fmi2ExitInitializationMode refuses it, naming it (status %d)", (int)st);
         fmi2FreeInstance(c);
     }
 }
