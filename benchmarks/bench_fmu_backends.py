@@ -11,7 +11,8 @@ and reports the median wall time and real-time factor (simulated / wall time) of
 * ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds;
                       the stepping is timed, not the execution's set-up);
 * ``C host``          tests/native/host.c: dlopen of the native binary from a plain C program
-                      (native backend only; no Python in the process).
+                      (native backend only; no Python in the process; its stepping loop as it
+                      times it; only for the default 1 s at 1 ms).
 
 Both FMUs use their default internal step (2/3 of a table interval at 31.56 rad/s:
 60 sub-steps per millisecond). The last line is one JSON object with the headline figures.
@@ -66,9 +67,10 @@ def libcosim_run(path, n, h):
     return time.perf_counter() - t0
 
 
-def c_host(exe, unzip, stop_time, h):
-    out = subprocess.run([str(exe), str(unzip), repr(stop_time), repr(h)], capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+def c_host(exe, unzip):
+    """tests/native/host.c (1 s at 1 ms): the wall time of its stepping loop, as it reports it."""
+    out = subprocess.run([str(exe), str(unzip)], capture_output=True, text=True, check=True)
+    return float(json.loads(out.stdout.strip().splitlines()[-1])["wall_s"])
 
 
 def timed(fn):
@@ -103,11 +105,11 @@ def main(argv=None) -> int:
             except ImportError:
                 pass
         host_src, cc = REPO / "tests" / "native" / "host.c", find_compiler()
-        if host_src.exists() and cc:
+        if host_src.exists() and cc and args.stop_time == 1.0 and args.step == 1e-3:
             exe = tmp / "host"
             subprocess.run([*cc.split(), "-std=c99", "-O2", str(host_src), "-o", str(exe), "-ldl", "-lm"], check=True)
             unzip = tmp / "unzip_native"
-            cases[("native", "C host")] = lambda: c_host(exe, unzip, args.stop_time, args.step)
+            cases[("native", "C host")] = lambda: c_host(exe, unzip)
         times = {k: [] for k in cases}
         for _ in range(args.rounds):
             for key, fn in cases.items():
