@@ -68,6 +68,8 @@ N_SUB = (20, 24, 26, 28, 30, 32, 36, 40, 48, 60)
 FLOOR = 320
 SPEEDS = tuple(round(0.90 + 0.02 * i, 2) for i in range(11) if i != 5) + (0.9966, 1.0034)
 MU_ROW = 0.05
+BANDS = ((64, 128), (128, 256), (256, 512), (512, 1024))  # harmonics q of the mesh frequency
+SLICE_DIAG = ((256, 256), (1024, 256))  # (n_phase, n_slices): table diagnostics only, no dynamics
 
 _TABLES = {}
 
@@ -122,6 +124,16 @@ def task(args):
                                         "ref_max_step_us": pm.pitch / pm.params.omega1 / pm.n_phase * 1e6}
 
 
+def harmonic_bands(k, oversample_to=1 << 15):
+    """RMS (% of mean) of the harmonics q of the linearly interpolated row, per band in BANDS.
+    At 31.56 rad/s f_mesh = 155.7 Hz: sub-step rate n kHz folds q ~ (1000 n +- 2579 Hz) / f_mesh
+    onto the mesh mode (n = 30: q ~ 176-209; n = 60: q ~ 369-402, and 2x for l = 2)."""
+    N = k.size
+    kf = np.interp(np.arange(oversample_to) / oversample_to, np.arange(N) / N, k, period=1.0)
+    c = np.abs(np.fft.rfft(kf)) / oversample_to * 2.0 / k.mean()
+    return {f"{lo}-{hi}": float(np.sqrt(np.sum(c[lo:hi] ** 2)) * 100) for lo, hi in BANDS}
+
+
 def table_stats():
     build = {}
     for N in BUILD_PHASES:
@@ -143,7 +155,8 @@ def table_stats():
         slope = np.diff(np.r_[k, k[0]]) / d             # dk/dphase on each interval
         jump = np.abs(slope - np.roll(slope, 1))         # slope jump at each node
         rows[N] = {"k": k, "ste": ste, "k0": k0, "ste_pp": float(np.ptp(ste)), "k_pp": float(np.ptp(k)),
-                   "jump_max": float(jump.max() / k0), "jump_rms": float(math.sqrt(np.mean(jump ** 2)) / k0)}
+                   "jump_max": float(jump.max() / k0), "jump_rms": float(math.sqrt(np.mean(jump ** 2)) / k0),
+                   "bands": harmonic_bands(k)}
     ref = rows[1024]
     conv = {}
     for N in BUILD_PHASES:
@@ -152,7 +165,8 @@ def table_stats():
         out = {"k0": r["k0"], "ste_pp_um": r["ste_pp"] * 1e6, "k_pp": r["k_pp"],
                "k0_change_vs_1024_pct": (r["k0"] / ref["k0"] - 1) * 100,
                "ste_pp_change_vs_1024_pct": (r["ste_pp"] / ref["ste_pp"] - 1) * 100,
-               "slope_jump_max_per_k0": r["jump_max"], "slope_jump_rms_per_k0": r["jump_rms"]}
+               "slope_jump_max_per_k0": r["jump_max"], "slope_jump_rms_per_k0": r["jump_rms"],
+               "harmonic_band_rms_pct": r["bands"]}
         if step:  # shared nodes + linear-interpolation error against the 1024 table
             out["node_diff_vs_1024_pct_of_k0"] = float(np.abs(r["k"] - ref["k"][::step]).max() / ref["k0"] * 100)
             ki = np.interp(np.arange(1024) / 1024, np.arange(N) / N, r["k"], period=1.0)
@@ -160,12 +174,19 @@ def table_stats():
         else:  # 2048: every 2nd node is a 1024 node
             out["node_diff_vs_1024_pct_of_k0"] = float(np.abs(r["k"][::2] - ref["k"]).max() / ref["k0"] * 100)
         conv[N] = out
-    return build, conv
+    diag = {}
+    for N, S in SLICE_DIAG:
+        tab = mesh_stiffness_table(GearPair(), MeshOptions(n_phase=N, n_slices=S))
+        k = np.asarray(tab.row("k_mesh", tab.mu_weights(MU_ROW)), dtype=float)
+        diag[f"{N}x{S}"] = {"n_phase": N, "n_slices": S, "k0": float(k.mean()),
+                            "k0_change_vs_64_slices_pct": (k.mean() / rows[N]["k0"] - 1) * 100,
+                            "harmonic_band_rms_pct": harmonic_bands(k)}
+    return build, conv, diag
 
 
 def main():
     t_start = time.perf_counter()
-    build, conv = table_stats()
+    build, conv, diag = table_stats()
 
     tasks = [(N, 1.0, HORIZON) for N in N_PHASES] + [(N, s, HORIZON_SPEED) for N in N_PHASES for s in SPEEDS]
     tasks.sort(key=lambda a: -a[0] * a[2])  # longest first
@@ -196,6 +217,18 @@ def main():
     print("(node diff / interp err: max |k_N - k_1024| at shared nodes / of the linear interpolant on the 1024 "
           "nodes, % of k0; kink = |slope jump of k(phase)| at a node, in k0 per unit phase)")
 
+    print("   harmonic content of the linearly interpolated k row, RMS of harmonics q (% of k0), by band of q:")
+    print(f"   {'table':>16} " + " ".join(f"{f'q {lo}-{hi}':>11}" for lo, hi in BANDS))
+    for N in BUILD_PHASES:
+        b = conv[N]["harmonic_band_rms_pct"]
+        print(f"   {f'{N} x 64 slices':>16} " + " ".join(f"{b[f'{lo}-{hi}']:11.4f}" for lo, hi in BANDS))
+    for key, d in diag.items():
+        b = d["harmonic_band_rms_pct"]
+        lab = f"{d['n_phase']} x {d['n_slices']} slices"
+        print(f"   {lab:>16} "
+              + " ".join(f"{b[f'{lo}-{hi}']:11.4f}" for lo, hi in BANDS)
+              + f"   (diagnostic, k0 {d['k0_change_vs_64_slices_pct']:+.4f} % vs 64 slices)")
+    print("   (n = 30 folds q ~ 176-209 onto the mesh mode, n = 60 q ~ 369-402)")
     print("\n   per table:", "; ".join(
         f"N={N}: library h_max {info[N]['h_max_lib_us']:.2f} us, 1/(2 pi f_max) {info[N]['cap_us']:.2f} us "
         f"(f_max {info[N]['f_max']:.1f} Hz), ref max_step {info[N]['ref_max_step_us']:.2f} us, "
@@ -246,6 +279,7 @@ def main():
                        "reference": "DOP853 rtol 1e-10, max_step one table interval", "mu_row": MU_ROW},
            "build_time_s": {str(N): build[N] for N in BUILD_PHASES},
            "table_convergence": {str(N): conv[N] for N in BUILD_PHASES},
+           "slice_diagnostic": diag,
            "per_table": {str(N): info[N] for N in N_PHASES},
            "ref_seconds": {f"{N}@{s:g}": v for (N, s), v in ref_time.items()},
            "errors": {str(N): {str(n): summary[N][n] for n in N_SUB} for N in N_PHASES},
