@@ -230,29 +230,49 @@ def default_cache_dir() -> Path:
     return Path(env) if env else Path.home() / ".cache" / "gearmodel"
 
 
+def private_directory(path: Path) -> bool:
+    """Create ``path`` (mode 0700) if needed; True if it is a directory owned by this user
+    that nobody else can write to (so that what is read from it was written by us)."""
+    try:
+        path.mkdir(mode=0o700, parents=True, exist_ok=True)
+        st = path.stat()
+    except OSError:
+        return False
+    owner_ok = not hasattr(os, "getuid") or st.st_uid == os.getuid()
+    return path.is_dir() and owner_ok and not (st.st_mode & 0o022)
+
+
 def mesh_table_for(config: FmuConfig, cache_dir=None) -> MeshTable:
     """The mesh table of ``config``, from ``cache_dir`` when an identical build is cached.
 
-    The cache key hashes the gear set, the table options and the library sources; the
-    cached file carries its own content hash, checked on load (a corrupt file is rebuilt).
+    The cache key hashes the gear set, the table options and the library sources. A cached
+    file is used only if the cache directory is private (owned by this user, writable by
+    nobody else: a file planted there by someone else is never read), its content hash
+    checks, and its recorded gear set, options and nominal torque are exactly the
+    request's; otherwise the table is rebuilt (and cached only in a private directory).
     """
     from gearmodel.load_sharing import MeshOptions
     from gearmodel.mesh_table import mesh_stiffness_table
 
     cache_dir = Path(default_cache_dir() if cache_dir is None else cache_dir)
-    key = _sha256(_canonical({"gear": config.gear_pair().to_dict(), "table": config.table,
+    gear = config.gear_pair()
+    options = MeshOptions(**{k: v for k, v in config.table.items() if k != "torque"})
+    torque = float(config.table.get("torque", 1000.0))
+    key = _sha256(_canonical({"gear": gear.to_dict(), "table": config.table,
                               "library": library_fingerprint()}))[:24]
     path = cache_dir / f"mesh_table_{key}.npz"
-    if path.is_file():
+    private = private_directory(cache_dir)
+    if private and path.is_file():
         try:
-            return load_table(path)
+            cached = load_table(path)
+            if (cached.gear == gear.to_dict() and cached.options == options.to_dict()
+                    and float(cached.scalars["torque_nominal"]) == torque):
+                return cached
         except ValueError:
-            pass  # corrupt or stale: rebuild below
-    options = MeshOptions(**{k: v for k, v in config.table.items() if k != "torque"})
-    table = mesh_stiffness_table(gear=config.gear_pair(), options=options,
-                                 torque=float(config.table.get("torque", 1000.0)))
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    save_table(table, path)
+            pass  # corrupt, stale or another request's: rebuild below
+    table = mesh_stiffness_table(gear=gear, options=options, torque=torque)
+    if private:
+        save_table(table, path)
     return table
 
 

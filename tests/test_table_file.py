@@ -159,3 +159,44 @@ def test_table_arrays_are_read_only(saved):
     with pytest.raises(ValueError):
         table.k_mesh[0, 0] = 1.0
     assert table.content_hash == digest
+
+
+# ---------------------------------------------------------------------------- the FMU build's table cache
+def _cache_file(cache):
+    files = sorted(cache.glob("mesh_table_*.npz"))
+    assert len(files) == 1
+    return files[0]
+
+
+def _doubled(table):
+    """The same table with k_mesh doubled and a recomputed content hash (self-consistent)."""
+    import dataclasses
+    return dataclasses.replace(table, k_mesh=2.0 * table.k_mesh)
+
+
+def test_table_cache_ignores_a_planted_table_in_a_shared_directory(tmp_path):
+    """A cache directory others can write to is never read: a self-consistent table planted
+    there under the cache key is not bundled."""
+    from gearmodel.fmu_build import FmuConfig, mesh_table_for
+    config = FmuConfig.from_dict({"table": {"n_phase": 32, "n_slices": 8}})
+    cache = tmp_path / "cache"
+    honest = mesh_table_for(config, cache)
+    save_table(_doubled(honest), _cache_file(cache))          # planted under the same name
+    cache.chmod(0o777)                                         # a shared, world-writable directory
+    again = mesh_table_for(config, cache)
+    np.testing.assert_array_equal(again.k_mesh, honest.k_mesh)
+
+
+def test_table_cache_checks_that_the_cached_table_is_the_requested_one(tmp_path):
+    """In a private directory a file under the key that records another gear set or other
+    options is rebuilt, not used."""
+    from gearmodel.fmu_build import FmuConfig, mesh_table_for
+    config = FmuConfig.from_dict({"table": {"n_phase": 32, "n_slices": 8}})
+    other = FmuConfig.from_dict({"table": {"n_phase": 32, "n_slices": 16}})
+    cache = tmp_path / "cache"
+    honest = mesh_table_for(config, cache)
+    assert oct(cache.stat().st_mode & 0o777) == "0o700"
+    wrong = mesh_table_for(other, tmp_path / "elsewhere")
+    save_table(wrong, _cache_file(cache))                      # another request's table under the key
+    again = mesh_table_for(config, cache)
+    assert again.content_hash == honest.content_hash
