@@ -23,7 +23,7 @@ error of each stepper against the DOP853 reference (``--accuracy``, % of the DTE
 fluctuation RMS over 20 steady-state mesh cycles, as tests/test_dynamics.py) and a
 breakdown of what one call and one internal step cost.
 
-    /work/venv/bin/python benchmarks/bench_dynamics.py [--repeats 5] [--duration 0.5] [--no-accuracy]
+    python benchmarks/bench_dynamics.py [--repeats 5] [--duration 0.5] [--no-accuracy]
 """
 import argparse
 import math

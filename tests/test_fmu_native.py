@@ -255,3 +255,18 @@ def test_win64_binary_where_mingw_is_installed(native_fmu, tmp_path):
     assert imports <= {"kernel32.dll", "msvcrt.dll"}, imports
     for name in ("fmi2Instantiate", "fmi2DoStep", "fmi2SerializeFMUstate", "fmi2GetReal"):
         assert name in dump
+
+
+def test_readme_variable_table_follows_the_contract():
+    """The README's table of the FMU's variables gives the contract's value references."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parent.parent / "README.md").read_text(encoding="utf-8")
+    rows = [line for line in text.splitlines() if line.startswith("| `")]
+    table = {}
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        if len(cells) == 6 and cells[2] in ("input", "parameter", "output"):
+            names = [n.strip().strip("`") for n in cells[0].split(",")]
+            table.update(zip(names, (int(r) for r in cells[1].split(","))))
+    expected = {v.name: i for i, v in enumerate(HELICAL_GEAR_PAIR.variables)}
+    assert table == expected
