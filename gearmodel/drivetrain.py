@@ -133,8 +133,16 @@ def build_component_fmu(model: str, out_dir) -> Path:
     return final
 
 
-def build_component_fmus(out_dir) -> dict:
-    """Build all component FMUs into ``out_dir``: ``{model: path}``."""
+def build_component_fmus(out_dir, backend: str = "auto") -> dict:
+    """Build all component FMUs into ``out_dir``: ``{model: path}``.
+
+    ``backend`` as for :func:`gearmodel.fmu_build.build_fmu`: ``native`` (C, from
+    :mod:`gearmodel.fmu_native`), ``pythonfmu`` or ``auto`` (native where a C compiler is
+    found). Both have the variables of :mod:`gearmodel.fmu_contract` and agree bit for bit.
+    """
+    if fmu_build.resolve_backend(backend) == "native":
+        from gearmodel.fmu_native import build_component_fmu as build_native
+        return {model: build_native(model, out_dir) for model in COMPONENTS}
     return {model: build_component_fmu(model, out_dir) for model in COMPONENTS}
 
 
@@ -252,8 +260,13 @@ class _Instances:
                     if var not in kinds[inst]:
                         raise ValueError(f"connection end {end!r}: {inst} has no "
                                          f"{'output' if kinds is self.outputs else 'input'} {var!r}")
-            for slave in self.slaves.values():
-                slave.exitInitializationMode()
+            from fmpy.fmi1 import FMICallException
+            for name, slave in self.slaves.items():
+                try:
+                    slave.exitInitializationMode()
+                except FMICallException as exc:   # a native FMU refuses invalid parameters here
+                    why = self.messages[-1] if self.messages else "no message"
+                    raise RuntimeError(f"instance {name}: fmi2ExitInitializationMode failed ({exc}): {why}") from None
         except Exception:
             self.close()
             raise
@@ -276,11 +289,13 @@ class _Instances:
 
     def close(self):
         for slave in self.slaves.values():
-            try:
-                slave.terminate()
-                slave.freeInstance()
-            except Exception:  # noqa: BLE001 - best effort clean-up
-                pass
+            # separately: an instance in the error state refuses fmi2Terminate (FMI 2.0) but
+            # must still be freed
+            for call in (slave.terminate, slave.freeInstance):
+                try:
+                    call()
+                except Exception:  # noqa: BLE001 - best effort clean-up
+                    pass
         self.slaves = {}
         shutil.rmtree(self._tmp, ignore_errors=True)
 

@@ -29,7 +29,7 @@ STAGE2 = {"gear": {"z1": 27, "z2": 90, "normal_module": 0.006, "helix_angle": 0.
 def fmus(tmp_path_factory):
     out = tmp_path_factory.mktemp("drivetrain_fmus")
     cache = out / "cache"
-    return {"components": dt.build_component_fmus(out), "gear": build_fmu(out_dir=out / "gear", cache_dir=cache, backend="pythonfmu"),
+    return {"components": dt.build_component_fmus(out, backend="pythonfmu"), "gear": build_fmu(out_dir=out / "gear", cache_dir=cache, backend="pythonfmu"),
             "gear2": build_fmu(STAGE2, out_dir=out / "gear2", cache_dir=cache, backend="pythonfmu"), "dir": out}
 
 

@@ -270,3 +270,23 @@ def test_readme_variable_table_follows_the_contract():
             table.update(zip(names, (int(r) for r in cells[1].split(","))))
     expected = {v.name: i for i, v in enumerate(HELICAL_GEAR_PAIR.variables)}
     assert table == expected
+
+
+@pytest.mark.slow
+def test_drivetrain_of_native_fmus_equals_the_pythonfmu_drivetrain(native_fmu, native_components, pythonfmu_paper,
+                                                                   tmp_path):
+    """Motor - shaft - gear pair - shaft - load on the library's fmpy master, once with the
+    pythonfmu FMUs and once with the native ones, 0.1 s of the run-up at the drivetrain's
+    step: the same trajectories to 1e-8 of each signal's range (measured 6e-10: the stiff
+    coupled run-up damps the stepper's round-off instead of accumulating it)."""
+    from gearmodel import drivetrain as dt
+    params = dt.DrivetrainParameters()
+    runs = {}
+    for label, comps, gear in (("python", dt.build_component_fmus(tmp_path, backend="pythonfmu"), pythonfmu_paper),
+                               ("native", native_components, native_fmu)):
+        assembly, _, _ = dt.drivetrain_assembly(comps, gear, params)
+        runs[label] = dt.simulate(assembly, 0.1, params.step)
+    a, b = runs["python"], runs["native"]
+    for name in a.dtype.names:
+        span = max(float(np.ptp(a[name])), 1e-300)
+        assert np.max(np.abs(a[name] - b[name])) / span <= 1e-8, name
