@@ -31,7 +31,7 @@ from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
 from gearmodel import dynamics  # noqa: E402
-from gearmodel.fmu_build import FmuConfig, build_fmu, mesh_table_for  # noqa: E402
+from gearmodel.fmu_build import FmuConfig, build_fmu, fmu_table_for  # noqa: E402
 
 OUTPUTS = ("y1", "z1", "theta1", "y2", "z2", "theta2", "omega1", "omega2", "F_mesh", "dte", "k_mesh")
 STATE_INDEX = {"y1": 0, "z1": 1, "theta1": 2, "y2": 3, "z2": 4, "theta2": 5, "omega1": 8, "omega2": 11}
@@ -118,7 +118,7 @@ def main(argv=None) -> int:
         unzip = extract(str(path), unzipdir=str(Path(tmp) / "unzip"))
         import json
         info = json.loads((Path(unzip) / "resources" / "gearpair_build.json").read_text())
-        table = mesh_table_for(FmuConfig(), Path(tmp) / "cache")
+        table = fmu_table_for(FmuConfig(), Path(tmp) / "cache")
         n = int(round(args.stop_time / args.step))
         times = np.array([k * args.step for k in range(n + 1)])   # fmpy's grid: start + k h
 

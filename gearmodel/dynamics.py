@@ -108,7 +108,7 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .mesh_table import MeshTable
+from .mesh_table import MeshTable, computed_phase_count
 
 #: Number of state variables: q (6), qdot (6), speed-controller integrator (1).
 N_STATE = 13
@@ -370,6 +370,7 @@ class PreparedModel:
     D: float
     pitch: float
     n_phase: int
+    n_computed: int
     phase: np.ndarray
     k_row: np.ndarray
     fn_row: np.ndarray
@@ -469,7 +470,8 @@ def prepare(table: MeshTable, params: DynamicParameters = DynamicParameters()) -
         a.flags.writeable = False
     pitch = table.angular_pitch
     t_mesh = pitch / params.omega1
-    h_max = min(2.0 * t_mesh / n, 1.0 / (2.0 * math.pi * f_max))
+    n_computed = computed_phase_count(table)   # the table-resolution limit is the computed grid's
+    h_max = min(2.0 * t_mesh / n_computed, 1.0 / (2.0 * math.pi * f_max))
 
     def ext(a):  # periodic extension for O(1) lookups: values and forward differences
         v = np.asarray(a, dtype=float)
@@ -477,7 +479,7 @@ def prepare(table: MeshTable, params: DynamicParameters = DynamicParameters()) -
 
     lists = (ext(rows["k_mesh"]), ext(rows["fric_n"]), ext(rows["fric_l1"]), ext(rows["fric_l2"]))
     return PreparedModel(params=params, J1=j1, J2=j2, rb1=rb1, rb2=rb2, cb=cb, sb=sb, D=D, pitch=pitch,
-                         n_phase=n, phase=phase, k_row=rows["k_mesh"], fn_row=rows["fric_n"],
+                         n_phase=n, n_computed=n_computed, phase=phase, k_row=rows["k_mesh"], fn_row=rows["fric_n"],
                          fl1_row=rows["fric_l1"], fl2_row=rows["fric_l2"], ste_row=rows["ste"], k0=k0,
                          g=g, w_n=w_n, mass=mass, k_lin=k_lin, c_lin=c_lin, k_s=k_s, c_s=c_s,
                          h_max=h_max, f_max=f_max, uniform=uniform, _lists=lists)
@@ -771,7 +773,7 @@ def _as_prepared(table, params) -> PreparedModel:
 def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -> tuple:
     """(n, h): number and length of the fixed internal sub-steps for an interval dt.
 
-    h <= pm.h_max = min(two table intervals at the nominal speed, 1 / (2 pi f_max)),
+    h <= pm.h_max = min(two intervals of the computed table grid at the nominal speed, 1 / (2 pi f_max)),
     f_max the highest natural frequency of the linear part, and h <= max_step.
     h is dt / n rounded to 12 significant digits: communication steps that differ only in
     their last bits (as importers form them, t_{n+1} - t_n) take the very same internal
@@ -783,18 +785,23 @@ def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -
     return n, float(f"{dt / n:.12g}")
 
 
-#: The FMU's default internal step in table intervals at its nominal speed. With 1 ms
-#: communication steps and a prescribed load torque, the DTE error against the DOP853
-#: reference stays below 0.1 % of the DTE fluctuation RMS at every speed within +-10 % of
-#: the nominal one (0.083 % worst; two table intervals: 1.15 %, a resonance of the sub-step
-#: rate's aliases of the table harmonics with the mesh mode; benchmarks/study_internal_step.py).
-FMU_STEP_TABLE_INTERVALS = 1.0 / 1.5
+#: The FMUs' default internal step, in intervals of the computed table grid at the
+#: nominal speed, for a spline-resampled table (mesh_table.resample_table) and for a table
+#: used as computed. With 1 ms communication steps and a prescribed load torque, the DTE
+#: error against the DOP853 reference then stays below 0.1 % of the DTE fluctuation RMS at
+#: every speed within +-10 % of the nominal one: 0.046 % worst (resampled, 40 sub-steps per
+#: ms for the paper case) and 0.083 % (as computed, 60 per ms). Two intervals as computed give
+#: 1.15 %: the sub-step rate folds the harmonics of the piecewise-linear table's slope jumps
+#: onto the lightly damped mesh mode (benchmarks/study_internal_step.py, study_smooth_table.py).
+FMU_STEP_INTERVALS_SMOOTH = 1.0
+FMU_STEP_INTERVALS_AS_COMPUTED = 1.0 / 1.5
 
 
 def fmu_internal_step(pm: PreparedModel) -> float:
-    """The FMUs' default ``max_internal_step`` [s]: FMU_STEP_TABLE_INTERVALS table intervals
-    at the nominal speed params.omega1, and at most :attr:`PreparedModel.h_max`."""
-    return min(pm.h_max, FMU_STEP_TABLE_INTERVALS * pm.pitch / pm.params.omega1 / pm.n_phase)
+    """The FMUs' default ``max_internal_step`` [s] (see FMU_STEP_INTERVALS_SMOOTH), at the
+    nominal speed params.omega1, and at most :attr:`PreparedModel.h_max`."""
+    k = FMU_STEP_INTERVALS_SMOOTH if pm.n_computed != pm.n_phase else FMU_STEP_INTERVALS_AS_COMPUTED
+    return min(pm.h_max, k * pm.pitch / pm.params.omega1 / pm.n_computed)
 
 
 def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None):
@@ -1114,8 +1121,9 @@ def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
 
     Same model as :func:`advance` (vectorised :func:`rhs`); T1, T2 constant [N m].
     ``atol`` defaults to per-state scales (1e-13 m, 1e-12 rad, 1e-9 m/s, 1e-8 rad/s).
-    The step is limited to one table interval at the nominal speed so that
-    the kinks of the piecewise-linear k_e(phase) are not stepped over blindly.
+    The step is limited to one interval of the computed table grid at the nominal speed
+    so that the kinks of the piecewise-linear k_e(phase) are not stepped over blindly (a
+    spline-resampled table has no kinks at its finer points).
     Returns an array (len(t_eval), 13). scipy is imported here only.
     """
     from scipy.integrate import solve_ivp  # lazy: the stepper needs numpy only
@@ -1125,7 +1133,7 @@ def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
     if atol is None:
         atol = np.array([1e-13, 1e-13, 1e-12, 1e-13, 1e-13, 1e-12,
                          1e-9, 1e-9, 1e-8, 1e-9, 1e-9, 1e-8, 1e-12])
-    max_step = pm.pitch / max(pm.params.omega1, 1e-9) / pm.n_phase
+    max_step = pm.pitch / max(pm.params.omega1, 1e-9) / pm.n_computed
     regulated = omega_ref is not None
     w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
     T1, T2 = float(T1), float(T2)

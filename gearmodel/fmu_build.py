@@ -276,6 +276,20 @@ def mesh_table_for(config: FmuConfig, cache_dir=None) -> MeshTable:
     return table
 
 
+#: Phases of the FMUs' tables: the computed table, spline-resampled (mesh_table.resample_table)
+#: so that the FMUs' stepper needs fewer sub-steps for the same accuracy.
+FMU_TABLE_PHASES = 2048
+
+
+def fmu_table_for(config: FmuConfig, cache_dir=None) -> MeshTable:
+    """The table an FMU of ``config`` carries: :func:`mesh_table_for`, resampled to
+    FMU_TABLE_PHASES phases by a periodic cubic spline (unless computed that finely)."""
+    from gearmodel.mesh_table import resample_table
+
+    table = mesh_table_for(config, cache_dir)
+    return table if table.phase.size >= FMU_TABLE_PHASES else resample_table(table, FMU_TABLE_PHASES)
+
+
 # ---------------------------------------------------------------------- runtime bundle
 def _is_stdlib(name: str) -> bool:
     return name.split(".")[0] in sys.stdlib_module_names
@@ -465,7 +479,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     config = as_config(config)
     gear = config.gear_pair()
     if table is None:
-        table = mesh_table_for(config, cache_dir)
+        table = fmu_table_for(config, cache_dir)
     elif table.gear and GearPair.from_dict(table.gear) != gear:
         raise ValueError("the given table was built for another gear set than the configuration's")
 

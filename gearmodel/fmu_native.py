@@ -40,6 +40,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 
 from .fmu_contract import CONTRACTS, INPUT, OUTPUT, PARAMETER, Contract
+from .mesh_table import computed_phase_count
 
 NATIVE_DIR = Path(__file__).resolve().parent.parent / "fmu_src" / "native"
 if not NATIVE_DIR.is_dir():  # installed: fmu_src ships as gearmodel.fmu_src
@@ -55,7 +56,7 @@ MODEL_SOURCES = {
     "InertiaLoad": ("inertia_load.c", "rotor.c", "rotor.h"),
 }
 TABLE_FILE = "mesh_table.bin"
-TABLE_MAGIC = b"GMTABLE1"
+TABLE_MAGIC = b"GMTABLE2"
 #: Compiler flags: C99, optimised, portable x86-64 (no -march), no FP contraction (no FMA):
 #: the C arithmetic then rounds like numpy's, and the library exports only the fmi2 symbols.
 CFLAGS = ("-std=c99", "-O3", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra", "-pedantic")
@@ -105,15 +106,17 @@ def platform_folder() -> str:
 def native_table_bytes(table) -> bytes:
     """The gear pair's mesh table in the native format (read by helical_gear_pair.c).
 
-    Layout (little-endian): b"GMTABLE1", u32 n_phase, u32 n_mu, f64 z1, base_radius1,
-    base_radius2, base_helix_angle, path_length, torque_nominal, f64 phase[n_phase],
+    Layout (little-endian): b"GMTABLE2", u32 n_phase, u32 n_mu, f64 z1, base_radius1,
+    base_radius2, base_helix_angle, path_length, torque_nominal, n_computed (the phases
+    the load-sharing model computed, before resampling), f64 phase[n_phase],
     f64 mu[n_mu], f64 k_mesh, fric_n, fric_l1, fric_l2 [n_mu][n_phase], then the SHA-256
     of all preceding bytes.
     """
     sc = table.scalars
     body = [TABLE_MAGIC, struct.pack("<II", table.phase.size, table.mu.size),
-            struct.pack("<6d", float(sc["z1"]), float(sc["base_radius1"]), float(sc["base_radius2"]),
-                        float(sc["base_helix_angle"]), float(sc["path_length"]), float(sc["torque_nominal"]))]
+            struct.pack("<7d", float(sc["z1"]), float(sc["base_radius1"]), float(sc["base_radius2"]),
+                        float(sc["base_helix_angle"]), float(sc["path_length"]), float(sc["torque_nominal"]),
+                        float(computed_phase_count(table)))]
     for a in (table.phase, table.mu, table.k_mesh, table.fric_n, table.fric_l1, table.fric_l2):
         body.append(np.ascontiguousarray(a, dtype="<f8").tobytes())
     data = b"".join(body)
@@ -301,7 +304,7 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
     config = fb.as_config(config)
     gear = config.gear_pair()
     if table is None:
-        table = fb.mesh_table_for(config, cache_dir)
+        table = fb.fmu_table_for(config, cache_dir)
     if find_compiler() is None:
         raise CompilerNotFound("no C compiler found (set CC or install cc); build with --backend pythonfmu")
     with tempfile.TemporaryDirectory(prefix="gearpair_native_") as tmp:

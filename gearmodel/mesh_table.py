@@ -345,3 +345,48 @@ def mesh_stiffness_table(gear=None, options=None, torque: float = 1000.0) -> Mes
                      fric_n=sol["fric_n"], fric_l1=sol["fric_l1"], fric_l2=sol["fric_l2"],
                      contact_length=gear.total_contact_length(phase), scalars=scalars,
                      gear=gear.to_dict(), options=opts)
+
+
+def resample_table(table: MeshTable, n_phase: int) -> MeshTable:
+    """The table on a finer uniform phase grid of ``n_phase`` points, each row interpolated
+    by a periodic cubic spline through the computed points (de Boor [2]).
+
+    Why: the dynamics interpolate the table linearly in phase, and the slope jumps of that
+    piecewise-linear k_e(phase) at the computed points carry harmonics that a fixed-step
+    integrator folds onto the lightly damped mesh mode; the spline keeps every computed
+    point and every row's mean (exactly, on a uniform grid) and makes the slope continuous,
+    so that fewer sub-steps reach the same accuracy (benchmarks/study_smooth_table.py:
+    0.046 % of the DTE fluctuation RMS at 40 sub-steps per ms against 0.25 % unsmoothed;
+    peak-to-peak of k_mesh +0.06 %). The options record ``resample`` = {"method",
+    "from_n_phase"}; the dynamics take their table-resolution step limit from the computed
+    grid (:func:`gearmodel.dynamics.prepare`). scipy is imported here only.
+
+    References: [2] C. de Boor, A Practical Guide to Splines, rev. ed., Springer 2001, ch. IV
+    (cubic spline interpolation, periodic end conditions).
+    """
+    from scipy.interpolate import CubicSpline
+
+    n_phase = int(n_phase)
+    n_src = table.phase.size
+    if not (n_src <= n_phase <= 1 << 16):
+        raise ValueError(f"n_phase={n_phase} must be in [{n_src}, 65536] (at least the table's {n_src} phases)")
+    if "resample" in table.options:
+        raise ValueError("the table is already resampled; resample the computed table")
+    x = np.append(table.phase, table.phase[0] + 1.0)
+    fine = np.arange(n_phase) / n_phase
+
+    def spline(rows):
+        rows = np.atleast_2d(rows)
+        ext = np.concatenate([rows, rows[:, :1]], axis=1)
+        return CubicSpline(x, ext, axis=1, bc_type="periodic")(fine)
+
+    grids = {name: spline(getattr(table, name)) for name in GRID_ARRAYS}
+    options = dict(table.options)
+    options["resample"] = {"method": "periodic cubic spline", "from_n_phase": n_src}
+    return MeshTable(phase=fine, mu=table.mu, contact_length=spline(table.contact_length)[0],
+                     scalars=dict(table.scalars), gear=dict(table.gear), options=options, **grids)
+
+
+def computed_phase_count(table: MeshTable) -> int:
+    """The number of phases the load-sharing model computed (before any resampling)."""
+    return int(table.options.get("resample", {}).get("from_n_phase", table.phase.size))

@@ -32,7 +32,7 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2C
 from fmpy.validation import validate_fmu
 
 from gearmodel import dynamics
-from gearmodel.fmu_build import FmuConfig, build_fmu, mesh_table_for
+from gearmodel.fmu_build import FmuConfig, build_fmu, fmu_table_for
 
 REPO = Path(__file__).resolve().parent.parent
 OUTPUTS = ("y1", "z1", "theta1", "y2", "z2", "theta2", "omega1", "omega2", "F_mesh", "dte", "k_mesh",
@@ -61,7 +61,7 @@ class Built:
 def _built(path: Path, config, cache, tmp: Path) -> Built:
     unzip = extract(str(path), unzipdir=str(tmp / "unzip"))
     info = json.loads((Path(unzip) / "resources" / "gearpair_build.json").read_text())
-    table = mesh_table_for(FmuConfig.from_dict(config or {}), cache)
+    table = fmu_table_for(FmuConfig.from_dict(config or {}), cache)
     assert table.content_hash == info["table_hash"]
     return Built(path, unzip, read_model_description(str(path)), info, table)
 

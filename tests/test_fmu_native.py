@@ -290,3 +290,21 @@ def test_drivetrain_of_native_fmus_equals_the_pythonfmu_drivetrain(native_fmu, n
     for name in a.dtype.names:
         span = max(float(np.ptp(a[name])), 1e-300)
         assert np.max(np.abs(a[name] - b[name])) / span <= 1e-8, name
+
+
+@pytest.mark.slow
+def test_default_internal_step_meets_the_accuracy_contract(native):
+    """Issue 9's accuracy criterion in the FMU's own setting (prescribed load torque, 1 ms
+    grid, default internal step): the DTE error of the native FMU against the DOP853
+    reference (rtol 1e-10) of the same model and table is at most 0.1 % of the DTE
+    fluctuation RMS (maximum over the grid; measured 0.011 % over 1 s at this speed,
+    0.046 % worst within +-10 % of it: benchmarks/study_smooth_table.py). 0.3 s here."""
+    model, p = library_model(native)
+    T1, T2 = native.info["inputs"]["T1"], native.info["inputs"]["T2"]
+    x0 = dynamics.static_equilibrium(model, None, T1, p["omega1_start"])
+    times = np.arange(301) * 1e-3
+    ref = dynamics.reference_solution(x0, times, T1, T2, model)
+    dte_ref = dynamics.mesh_outputs(ref, model)["dte"]
+    dte = _fmu_run(native, 300)[:, OUTPUTS.index("dte")]
+    rms = np.sqrt(np.mean((dte_ref - dte_ref.mean()) ** 2))
+    assert np.max(np.abs(dte - dte_ref)) <= 1e-3 * rms

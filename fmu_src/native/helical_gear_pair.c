@@ -51,7 +51,7 @@ enum { NX = 13, NU = 7, NBUF = 24, NOUT = 36, B_U = 13, B_U3 = 17, B_C = 21, B_Y
 /* Compact rows of the fused step: 0..12 (x_{n+1}) and 24..35, padded to an even count. */
 enum { NROW = 26 };
 #define N_CACHE 4
-#define TABLE_MAGIC "GMTABLE1"
+#define TABLE_MAGIC "GMTABLE2"
 #define TABLE_FILE "mesh_table.bin"
 #define MAX_PHASE 65536
 #define MAX_MU 1024
@@ -77,6 +77,7 @@ struct Model {
     /* the mesh table */
     int n_phase, n_mu;
     double z1, rb1, rb2, beta_b, path_length, torque_nominal;
+    double n_computed;   /* phases the load-sharing model computed (the table may be resampled) */
     double *phase, *mu, *k, *fn, *fl1, *fl2;   /* (n_mu, n_phase) row-major */
     /* prepared for one parameter set */
     double mu_par, c_mesh, kb, cbr, J1, J2, m1, m2, omega1;
@@ -106,7 +107,7 @@ static int read_file(const char *path, const ModelAllocator *al, unsigned char *
         return 1;
     }
     /* Bounded before allocating: the largest table the format allows. */
-    if ((unsigned long)n > 16ul + 8ul * (6ul + MAX_PHASE + MAX_MU + 4ul * 4000000ul) + SHA256_DIGEST) {
+    if ((unsigned long)n > 16ul + 8ul * (7ul + MAX_PHASE + MAX_MU + 4ul * 4000000ul) + SHA256_DIGEST) {
         fclose(f);
         snprintf(msg, len, "%s is too large (%ld bytes) to be a mesh table", path, n);
         return 1;
@@ -137,7 +138,7 @@ static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, 
     unsigned char digest[SHA256_DIGEST];
     char hex[2 * SHA256_DIGEST + 1];
     size_t np, nm, expected, i, grid;
-    double sc[6];
+    double sc[7];
     const unsigned char *p;
     uint16_t one = 1;
     if (*(const unsigned char *)&one != 1) {
@@ -156,7 +157,7 @@ static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, 
         return 1;
     }
     grid = np * nm;
-    expected = 16 + 8 * (6 + np + nm + 4 * grid) + SHA256_DIGEST;
+    expected = 16 + 8 * (7 + np + nm + 4 * grid) + SHA256_DIGEST;
     if (size != expected) {
         snprintf(msg, len, "%s has %lu bytes, expected %lu (truncated or damaged)", TABLE_FILE,
                  (unsigned long)size, (unsigned long)expected);
@@ -175,6 +176,7 @@ static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, 
     m->n_mu = (int)nm;
     m->z1 = sc[0]; m->rb1 = sc[1]; m->rb2 = sc[2]; m->beta_b = sc[3]; m->path_length = sc[4];
     m->torque_nominal = sc[5];
+    m->n_computed = sc[6];
     m->phase = (double *)m->alloc.calloc_fn(np + nm + 4 * grid, sizeof(double));
     if (m->phase == NULL) {
         snprintf(msg, len, "out of memory for the mesh table");
@@ -191,7 +193,8 @@ static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, 
             snprintf(msg, len, "%s contains NaN or inf", TABLE_FILE);
             return 1;
         }
-    if (!(m->z1 >= 6 && m->z1 == floor(m->z1) && m->rb1 > 0 && m->rb2 > 0 && m->beta_b >= 0 && m->beta_b < PI / 2)) {
+    if (!(m->z1 >= 6 && m->z1 == floor(m->z1) && m->rb1 > 0 && m->rb2 > 0 && m->beta_b >= 0 && m->beta_b < PI / 2
+          && m->n_computed >= 2 && m->n_computed <= (double)np && m->n_computed == floor(m->n_computed))) {
         snprintf(msg, len, "%s has invalid gear scalars", TABLE_FILE);
         return 1;
     }
@@ -339,7 +342,7 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     lam = dense_sym_max_eigenvalue(6, kk);
     m->f_max = sqrt(lam > 0.0 ? lam : 0.0) / (2.0 * PI);
     t_mesh = m->pitch / m->omega1;
-    m->h_max = 2.0 * t_mesh / n;
+    m->h_max = 2.0 * t_mesh / m->n_computed;   /* the computed grid's resolution (as the library) */
     if (1.0 / (2.0 * PI * m->f_max) < m->h_max) m->h_max = 1.0 / (2.0 * PI * m->f_max);
     m->ph0 = m->phase[0];
     m->uniform = 1;
