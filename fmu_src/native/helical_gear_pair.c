@@ -83,11 +83,14 @@ struct Model {
     double mu_par, c_mesh, kb, cbr, J1, J2, m1, m2, omega1;
     double cb, sb, pitch, k0, f_max, h_max, ph0;
     int uniform;
+    int pow2;   /* uniform with a power-of-two number of phases */
     double g[6], mass[6], k_lin[36], c_lin[36];
     double *kv, *kd, *nv, *nd, *av, *ad, *bv, *bd;   /* rows at mu and their forward differences */
     double *seg;   /* the same, interleaved per phase interval (one cache line per lookup) */
     Propagator cache[N_CACHE];
     int n_cached, next_slot;
+    double last_dt, last_h;   /* the last communication step and its snapped sub-step */
+    long last_n;
 };
 
 size_t model_n_states(void) { return NX; }
@@ -348,7 +351,10 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     m->uniform = 1;
     for (j = 0; j < n; j++)
         if (fabs(m->phase[j] - (m->phase[0] + (double)j / n)) > 1e-12) m->uniform = 0;
+    m->pow2 = m->uniform && (n & (n - 1)) == 0;
     m->n_cached = m->next_slot = 0;
+    m->last_dt = m->last_h = 0.0;
+    m->last_n = 0;
     return 0;
 }
 
@@ -543,7 +549,17 @@ static const Propagator *propagator(Model *m, double h) {
 /* Table index and weight at pinion angle th (the stepper's lookup, th / pitch as th * ip). */
 HOT_INLINE void lookup(const Model *m, double pos, int *idx, double *wt) {
     int n = m->n_phase, i;
-    if (m->uniform) {
+    if (m->pow2) {
+        /* n = 2^k: y = (pos - ph0) n is exact, and its integer and fractional parts give the
+         * same index and weight as Python's ((pos - ph0) % 1.0) * n (one conversion less on
+         * the sub-step's critical path). */
+        double y = (pos - m->ph0) * n, fy;
+        if (!(fabs(y) < 4.5e15)) y = 0.0;   /* NaN or huge: a diverging step, refused later */
+        fy = (double)(long long)y;
+        if (fy > y) fy -= 1.0;
+        *idx = (int)((long long)fy & (long long)(n - 1));
+        *wt = y - fy;
+    } else if (m->uniform) {
         double v = pymod1(pos - m->ph0) * n;
         /* A non-finite angle (a diverging step) gives NaN here; (int)NaN is undefined (INT_MIN
          * on x86, an index far outside the rows). Any valid index will do: the glue refuses
@@ -641,34 +657,39 @@ int model_initial_state(Model *m, const double *values, double *x, char *msg, si
     return 0;
 }
 
-/* acc = bias + M^T src over the varying columns: the per-sub-step matrix-vector product.
- * Built for AVX2 and baseline x86-64, chosen at load time where the toolchain supports it
- * (no FMA either way: the results are the same on every processor). */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("avx2", "default")))
-#endif
-static void fused_product(const double *M, const double *bias, const double *src, double *acc) {
-    /* Three partial sums over the columns (7 each) shorten the chain of dependent additions
-     * that bounds a sub-step's latency. */
-    double a1[NROW], a2[NROW];
+/* acc = bias + the share of the state columns of the fused step (M transposed, NROW
+ * per column). Known at the start of a sub-step, so the processor computes it while the
+ * three mesh evaluations run: it is off the sub-step's critical path. */
+HOT_INLINE void state_share(const double *M, const double *bias, const double *x, double *acc) {
+    double a1[NROW];
     int i, j;
     for (i = 0; i < NROW; i++) {
         acc[i] = bias[i];
         a1[i] = 0.0;
-        a2[i] = 0.0;
     }
-    for (j = 0; j < 7; j++) {
-        const double *c0 = M + j * NROW, *c1 = M + (j + 7) * NROW, *c2 = M + (j + 14) * NROW;
-        const double v0 = src[j], v1 = src[j + 7], v2 = src[j + 14];
+    for (j = 0; j < 6; j++) {   /* two partial sums: 7 and 6 columns */
+        const double *c0 = M + j * NROW, *c1 = M + (j + 7) * NROW;
+        const double v0 = x[j], v1 = x[j + 7];
         for (i = 0; i < NROW; i++) {
             acc[i] += c0[i] * v0;
             a1[i] += c1[i] * v1;
-            a2[i] += c2[i] * v2;
         }
     }
-    for (i = 0; i < NROW; i++) acc[i] = acc[i] + (a1[i] + a2[i]);
+    for (i = 0; i < NROW; i++) acc[i] = (acc[i] + M[6 * NROW + i] * x[6]) + a1[i];
 }
 
+/* acc += the share of four input columns starting at column j0. */
+HOT_INLINE void input_share(const double *M, int j0, const double *u, double *acc) {
+    const double *c0 = M + j0 * NROW, *c1 = c0 + NROW, *c2 = c1 + NROW, *c3 = c2 + NROW;
+    int i;
+    for (i = 0; i < NROW; i++) acc[i] += (c0[i] * u[0] + c1[i] * u[1]) + (c2[i] * u[2] + c3[i] * u[3]);
+}
+
+/* The stepper is built for AVX2 and for baseline x86-64, chosen at load time where the
+ * toolchain supports it (no FMA either way: the results are the same on every processor). */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("avx2", "default")))
+#endif
 int model_step(Model *m, const double *values, double t, double dt, const double *x_in, double *x_out, char *msg,
                size_t msg_len) {
     double lim = m->h_max, q, h, ip = 1.0 / m->pitch;
@@ -687,7 +708,14 @@ int model_step(Model *m, const double *values, double t, double dt, const double
     }
     n = (long)ceil(q);
     if (n < 1) n = 1;
-    h = snap12(dt / (double)n);
+    if (dt == m->last_dt && n == m->last_n) {   /* the usual case: the same step again */
+        h = m->last_h;
+    } else {
+        h = snap12(dt / (double)n);
+        m->last_dt = dt;
+        m->last_n = n;
+        m->last_h = h;
+    }
     p = propagator(m, h);
     if (p == NULL) {
         snprintf(msg, msg_len, "the propagator for the internal step %.17g s could not be computed", h);
@@ -712,7 +740,9 @@ int model_step(Model *m, const double *values, double t, double dt, const double
     M = p->step_t;
     for (s = 0; s < n; s++) {
         const double *mm = src;
+        state_share(M, bias, src, acc);
         mesh_inputs(m, mm[24], mm[25], mm[26], mm[27], ip, r);
+        input_share(M, B_U, r, acc);
         mesh_inputs(m, mm[28] + a2[0] * r[0] + a2[1] * r[1] + a2[2] * r[2] + a2[3] * r[3],
                     mm[29] + a2[4] * r[0] + a2[5] * r[1] + a2[6] * r[2] + a2[7] * r[3],
                     mm[30] + a2[8] * r[0] + a2[9] * r[1] + a2[10] * r[2] + a2[11] * r[3],
@@ -727,11 +757,7 @@ int model_step(Model *m, const double *values, double t, double dt, const double
                     mm[35] + b31[12] * r[0] + b31[13] * r[1] + b31[14] * r[2] + b31[15] * r[3]
                         + c32[12] * u2[0] + c32[13] * u2[1] + c32[14] * u2[2] + c32[15] * u2[3],
                     ip, u3);
-        for (i = 0; i < 4; i++) {
-            src[B_U + i] = r[i];
-            src[B_U3 + i] = u3[i];
-        }
-        fused_product(M, bias, src, acc);
+        input_share(M, B_U3, u3, acc);
         for (i = 0; i < NX; i++) dst[i] = acc[i];
         for (i = NX; i < NROW - 1; i++) dst[i - NX + B_Y] = acc[i];
         for (i = B_C; i < NBUF; i++) dst[i] = src[i];
