@@ -685,58 +685,17 @@ HOT_INLINE void input_share(const double *M, int j0, const double *u, double *ac
     for (i = 0; i < NROW; i++) acc[i] += (c0[i] * u[0] + c1[i] * u[1]) + (c2[i] * u[2] + c3[i] * u[3]);
 }
 
-/* The stepper is built for AVX2 and for baseline x86-64, chosen at load time where the
+/* The n sub-steps of one communication step from the buffer `src` (the outputs of x_0),
+ * x_n into x_out. Built for AVX2 and for baseline x86-64, chosen at load time where the
  * toolchain supports it (no FMA either way: the results are the same on every processor). */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
 __attribute__((target_clones("avx2", "default")))
 #endif
-int model_step(Model *m, const double *values, double t, double dt, const double *x_in, double *x_out, char *msg,
-               size_t msg_len) {
-    double lim = m->h_max, q, h, ip = 1.0 / m->pitch;
-    double bias[NROW], acc[NROW], bufa[NOUT], bufb[NOUT], *src = bufb, *dst = bufa, *tmp, r[4], u2[4], u3[4];
-    const double *a2, *b31, *c32, *M;
-    const Propagator *p;
-    long n, s;
-    int i, j;
-    (void)t;
-    if (values[VR_MAX_INTERNAL_STEP] < lim) lim = values[VR_MAX_INTERNAL_STEP];
-    q = dt / lim * (1.0 - 1e-12);
-    if (!(q <= (double)MODEL_MAX_SUBSTEPS)) {
-        snprintf(msg, msg_len, "the step of %.17g s needs more than %ld internal steps of at most %.6g s; take "
-                 "shorter communication steps or a larger max_internal_step", dt, MODEL_MAX_SUBSTEPS, lim);
-        return 1;
-    }
-    n = (long)ceil(q);
-    if (n < 1) n = 1;
-    if (dt == m->last_dt && n == m->last_n) {   /* the usual case: the same step again */
-        h = m->last_h;
-    } else {
-        h = snap12(dt / (double)n);
-        m->last_dt = dt;
-        m->last_n = n;
-        m->last_h = h;
-    }
-    p = propagator(m, h);
-    if (p == NULL) {
-        snprintf(msg, msg_len, "the propagator for the internal step %.17g s could not be computed", h);
-        return 1;
-    }
-    a2 = p->h2; b31 = p->h31; c32 = p->h32;
-    /* init: the outputs of x_0 */
-    memset(bufa, 0, sizeof bufa);
-    memcpy(bufa, x_in, sizeof(double) * NX);
-    bufa[B_C] = values[VR_T1];
-    bufa[B_C + 1] = values[VR_T2];
-    bufa[B_C + 2] = 0.0;
-    for (i = 0; i < NOUT; i++) {
-        double acc = 0.0;
-        for (j = 0; j < NBUF; j++) acc += p->init[i * NBUF + j] * bufa[j];
-        bufb[i] = acc;
-    }
-    /* The constant inputs' share of every product, once per communication step. */
-    for (i = 0; i < NROW; i++)
-        bias[i] = p->bias_rows[i] * bufb[B_C] + p->bias_rows[NROW + i] * bufb[B_C + 1]
-                  + p->bias_rows[2 * NROW + i] * bufb[B_C + 2];
+static void substeps(const Model *m, const Propagator *p, long n, const double *bias, double *src, double *x_out) {
+    const double *a2 = p->h2, *b31 = p->h31, *c32 = p->h32, *M, ip = 1.0 / m->pitch;
+    double acc[NROW], other[NOUT], *dst = other, *tmp, r[4], u2[4], u3[4];
+    long s;
+    int i;
     M = p->step_t;
     for (s = 0; s < n; s++) {
         const double *mm = src;
@@ -766,6 +725,54 @@ int model_step(Model *m, const double *values, double t, double dt, const double
         dst = tmp;
     }
     memcpy(x_out, src, sizeof(double) * NX);
+}
+
+int model_step(Model *m, const double *values, double t, double dt, const double *x_in, double *x_out, char *msg,
+               size_t msg_len) {
+    double lim = m->h_max, q, h;
+    double bias[NROW], bufa[NOUT], bufb[NOUT];
+    const Propagator *p;
+    long n;
+    int i, j;
+    (void)t;
+    if (values[VR_MAX_INTERNAL_STEP] < lim) lim = values[VR_MAX_INTERNAL_STEP];
+    q = dt / lim * (1.0 - 1e-12);
+    if (!(q <= (double)MODEL_MAX_SUBSTEPS)) {
+        snprintf(msg, msg_len, "the step of %.17g s needs more than %ld internal steps of at most %.6g s; take "
+                 "shorter communication steps or a larger max_internal_step", dt, MODEL_MAX_SUBSTEPS, lim);
+        return 1;
+    }
+    n = (long)ceil(q);
+    if (n < 1) n = 1;
+    if (dt == m->last_dt && n == m->last_n) {   /* the usual case: the same step again */
+        h = m->last_h;
+    } else {
+        h = snap12(dt / (double)n);
+        m->last_dt = dt;
+        m->last_n = n;
+        m->last_h = h;
+    }
+    p = propagator(m, h);
+    if (p == NULL) {
+        snprintf(msg, msg_len, "the propagator for the internal step %.17g s could not be computed", h);
+        return 1;
+    }
+    /* init: the outputs of x_0 */
+    memset(bufa, 0, sizeof bufa);
+    memcpy(bufa, x_in, sizeof(double) * NX);
+    bufa[B_C] = values[VR_T1];
+    bufa[B_C + 1] = values[VR_T2];
+    bufa[B_C + 2] = 0.0;
+    for (i = 0; i < NOUT; i++) {
+        double acc = 0.0;
+        for (j = 0; j < NBUF; j++) acc += p->init[i * NBUF + j] * bufa[j];
+        bufb[i] = acc;
+    }
+    /* The constant inputs' share of every product, once per communication step. */
+    for (i = 0; i < NROW; i++)
+        bias[i] = p->bias_rows[i] * bufb[B_C] + p->bias_rows[NROW + i] * bufb[B_C + 1]
+                  + p->bias_rows[2 * NROW + i] * bufb[B_C + 2];
+    substeps(m, p, n, bias, bufb, x_out);
     return 0;
 }
 
