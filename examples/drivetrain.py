@@ -9,6 +9,7 @@ with the tooth-friction loss); writes DIR/drivetrain.ssp and DIR/drivetrain.png 
 torques, dynamic transmission error). About half a minute.
 """
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -19,6 +20,28 @@ import numpy as np  # noqa: E402
 from gearmodel import drivetrain as dt, ssp  # noqa: E402
 from gearmodel.cli_args import OneLineParser, number  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
+
+
+def with_progress(run, label, stream=None, every=5.0):
+    """``run(progress)``: with tqdm's bar (progress=True) on a terminal; elsewhere (a log, CI,
+    a pipe) without it, printing one line to ``stream`` every ``every`` seconds instead."""
+    stream = sys.stderr if stream is None else stream
+    if stream.isatty():
+        return run(True)
+    t0 = time.perf_counter()
+    done = threading.Event()
+
+    def heartbeat():
+        while not done.wait(every):
+            print(f"{label}: running, {time.perf_counter() - t0:.0f} s", file=stream, flush=True)
+
+    beat = threading.Thread(target=heartbeat, daemon=True)
+    beat.start()
+    try:
+        return run(False)
+    finally:
+        done.set()
+        beat.join()
 
 
 def main():
@@ -38,7 +61,7 @@ def main():
     print(f"assembly: {', '.join(i.name for i in assembly.instances)}; SSP archive {archive}")
 
     t0 = time.perf_counter()
-    master = dt.simulate(assembly, T, h, progress=True)
+    master = with_progress(lambda progress: dt.simulate(assembly, T, h, progress=progress), "master loop")
     wall = time.perf_counter() - t0
     print(f"master loop: {T} s simulated in {wall:.2f} s wall clock (real-time factor {T / wall:.3f})")
     by_fmpy = ssp.run_fmpy(archive, T, h)

@@ -10,6 +10,11 @@ import sys
 from .cli_args import OneLineParser, number
 from .friction import PAPER_CASE_MU
 
+#: Shared with gearmodel.load_sharing (kept literal: importing it here would load numpy for --help).
+TABLE_MEMORY_LIMIT = 2e9
+#: Largest number of communication steps of the main job's fmpy co-simulation (duration / step).
+MAX_RUN_STEPS = 1_000_000
+
 
 class _UsageError(Exception):
     pass
@@ -20,14 +25,19 @@ _mu = number("mu", 0.0, 0.5, lo_open=False)
 
 def _add_gear_options(p):
     p.add_argument("--gear-config", metavar="FILE",
-                   help="JSON file with GearPair parameters in SI units (radians, metres, pascals); "
+                   help="JSON file with GearPair parameters in SI units (radians, metres, pascals), numbers "
+                        "within their physical ranges (e.g. normal_module in [5e-5, 0.1] m, youngs_modulus in "
+                        "[5e8, 1e12] Pa, density in [500, 25000] kg/m^3; see gearmodel.geometry.GearPair); "
                         "default: the paper's gear set")
     p.add_argument("--torque", type=number("torque", 0.0, unit="N m"), default=1000.0,
-                   help="nominal pinion torque T1 [N m] (default 1000)")
+                   help="nominal pinion torque T1 [N m] (default 1000), at most the gear set's validity limit "
+                        "(nominal Hertz pressure at the pitch point <= 0.02 E*: 15.7 kN m for the paper's set)")
     p.add_argument("--slices", type=number("slices", 4, 100000, integer=True, lo_open=False), default=64,
-                   help="transverse slices over the face width [-] (default 64)")
+                   help="transverse slices over the face width [-] (default 64); phases x slices is bounded "
+                        f"by the table's working memory of at most {TABLE_MEMORY_LIMIT / 1e9:g} GB (about "
+                        "5.6e5 for the paper's set, e.g. 1024 x 512)")
     p.add_argument("--phases", type=number("phases", 16, 100000, integer=True, lo_open=False), default=256,
-                   help="mesh phases per mesh cycle in the table [-] (default 256)")
+                   help="mesh phases per mesh cycle in the table [-] (default 256); see --slices for the bound")
     p.add_argument("--foundation", choices=("sainsot", "cornell"), default="sainsot",
                    help="fillet-foundation model (default sainsot: Sainsot et al. 2004)")
     p.add_argument("--hertz", choices=("nonlinear", "linear"), default="nonlinear",
@@ -38,18 +48,28 @@ def _gear_and_options(args):
     from .geometry import GearPair
     from .load_sharing import MeshOptions
 
+    from .load_sharing import check_table_size
+
     gear = GearPair()
     if args.gear_config:
         try:
-            with open(args.gear_config) as fh:
+            with open(args.gear_config, encoding="utf-8") as fh:
                 data = json.load(fh)
-        except (OSError, json.JSONDecodeError) as exc:
+        except RecursionError:
+            raise _UsageError(f"--gear-config {args.gear_config!r}: nested too deeply "
+                              "(expected a flat JSON object of GearPair fields)") from None
+        except (OSError, ValueError) as exc:  # JSONDecodeError, UnicodeDecodeError, a 5000-digit integer
             raise _UsageError(f"--gear-config {args.gear_config!r}: {exc}") from None
         if not isinstance(data, dict):
             raise _UsageError(f"--gear-config {args.gear_config!r}: expected a JSON object")
-        gear = GearPair.from_dict(data)
+        try:
+            gear = GearPair.from_dict(data)
+        except ValueError as exc:
+            raise _UsageError(f"--gear-config {args.gear_config!r}: {exc}") from None
     options = MeshOptions(n_slices=args.slices, n_phase=args.phases, foundation=args.foundation,
                           hertz=args.hertz)
+    gear.check_torque(args.torque)
+    check_table_size(gear, options, names={"n_phase": "--phases", "n_slices": "--slices"})
     return gear, options
 
 
@@ -78,14 +98,18 @@ def _cmd_report(args):
 
 
 def _print_report(s, out):
-    print(f"paper reproduction written to {out}/ (summary.json, comparison.md, {len(s['figures'])} figures)")
-    print(f"  xi at the pitch point          {s['xi_pitch']:.4f}   (paper 2.04)")
+    paper = s.get("paper_gear_set", False)  # the paper's figures only beside the paper's gear set
+    what = "paper reproduction" if paper else "quasi-static report (not the paper's gear set)"
+    print(f"{what} written to {out}/ (summary.json, comparison.md, {len(s['figures'])} figures)")
+    print(f"  xi at the pitch point          {s['xi_pitch']:.4f}" + ("   (paper 2.04)" if paper else ""))
     print(f"  xi of the largest load         {s['max_load_xi']:.3f}")
-    print(f"  jump at the pitch point        {s['jump_um']:.3f} um = {s['jump_percent']:.2f} % at mu={s['mu']:.4g} "
-          f"(paper 0.12 um = 12 %; load basis {s['load_basis_N_per_m'] / 1e3:.1f} kN/m)")
-    print(f"  spur version jump              {s['spur_jump_percent']:.2f} %")
+    print(f"  jump at the pitch point        {s['jump_um']:.3f} µm = {s['jump_percent']:.2f} % at μ = {s['mu']:.4g} "
+          + (f"(paper 0.12 µm = 12 %, with a larger unstated friction compliance or μ, see comparison.md; "
+             if paper else "(") + f"load basis {s['load_basis_N_per_m'] / 1e3:.1f} kN/m)")
+    print(f"  spur version jump              {s['spur_jump_percent']:.2f} %"
+          + (" (paper: up to 25 %, a literature value it does not compute, see comparison.md)" if paper else ""))
     print(f"  mean mesh stiffness            {s['k_mean_N_per_m']:.4e} N/m "
-          f"({s['k_transverse_mean_N_per_mm_um']:.2f} N/(mm um) transverse; ISO 6336 c_gamma_alpha "
+          f"({s['k_transverse_mean_N_per_mm_um']:.2f} N/(mm·µm) transverse; ISO 6336 c_γα "
           f"{s['iso6336_c_gamma_alpha']:.2f})")
     print(f"  table build                    {s['table_seconds']:.2f} s")
 
@@ -108,6 +132,10 @@ def _cmd_run(args):
     """The main job: paper reproduction, FMU build and its fmpy co-simulation."""
     from .paper_case import run_paper_case
 
+    if args.duration / args.step > MAX_RUN_STEPS:
+        raise _UsageError(f"duration={args.duration:g} s at step={args.step:g} s is {args.duration / args.step:.3g} "
+                          f"communication steps, more than the {MAX_RUN_STEPS:.0e} allowed; raise --step or "
+                          "shorten --duration")
     s = run_paper_case(args.out, mu=args.mu, duration=args.duration, step=args.step)
     _print_report(s["report"], f"{args.out}/report")
     sig = s["signals"]
@@ -122,8 +150,8 @@ def _cmd_run(args):
           f"{s['speed_ratio']:.5f} (z2/z1 = {s['tooth_ratio']:.5f})")
     print(f"  mesh force                     {sig['F_mesh']['mean'] / 1e3:.3f} kN mean, "
           f"{sig['F_mesh']['peak_to_peak'] / 1e3:.3f} kN p-p")
-    print(f"  DTE                            {sig['dte']['mean'] * 1e6:.3f} um mean, "
-          f"{sig['dte']['rms_fluctuation'] * 1e6:.4f} um rms fluctuation")
+    print(f"  DTE                            {sig['dte']['mean'] * 1e6:.3f} µm mean, "
+          f"{sig['dte']['rms_fluctuation'] * 1e6:.4f} µm rms fluctuation")
     print(f"  vibration rms y1, z1, y2, z2   {sig['y1']['rms_fluctuation'] * 1e9:.2f}, "
           f"{sig['z1']['rms_fluctuation'] * 1e9:.2f}, {sig['y2']['rms_fluctuation'] * 1e9:.2f}, "
           f"{sig['z2']['rms_fluctuation'] * 1e9:.2f} nm (y/z pinion {s['y_over_z_rms_pinion']:.2f}, "
@@ -145,9 +173,11 @@ def build_parser():
     p.add_argument("--mu", type=_mu, default=PAPER_CASE_MU,
                    help=f"friction coefficient [-] (default {PAPER_CASE_MU})")
     p.add_argument("--duration", type=number("duration", 0.0, unit="s"), default=0.5,
-                   help="simulated time of the FMU run [s] (default 0.5)")
+                   help="simulated time of the FMU run [s] (default 0.5; at least eight mesh cycles, 0.0514 s, "
+                        f"and at most {MAX_RUN_STEPS:.0e} communication steps)")
     p.add_argument("--step", type=number("step", 0.0, unit="s"), default=1e-4,
-                   help="communication step of the fmpy co-simulation [s] (default 1e-4)")
+                   help="communication step of the fmpy co-simulation [s] (default 1e-4; at most 1/8 of a mesh "
+                        "cycle, 8.03e-4 s)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("table", help="compute the friction-modulated mesh-stiffness table (.npz)")
@@ -164,8 +194,8 @@ def build_parser():
                         "coefficient at the operating point (default constant)")
     p.add_argument("--viscosity", type=number("viscosity", 0.0, unit="Pa s"), default=0.03,
                    help="dynamic oil viscosity for iso14179 [Pa s] (default 0.03)")
-    p.add_argument("--roughness", type=number("roughness", 0.0, unit="um"), default=0.5,
-                   help="mean surface roughness Ra for iso14179 [um] (default 0.5)")
+    p.add_argument("--roughness", type=number("roughness", 0.0, unit="µm"), default=0.5,
+                   help="mean surface roughness Ra for iso14179 [µm] (default 0.5)")
     p.add_argument("--speed", type=number("speed", 0.0, unit="rad/s"), default=31.56,
                    help="pinion speed for iso14179 [rad/s] (default 31.56 = P/T1 of the paper)")
     _add_gear_options(p)

@@ -42,7 +42,9 @@ from .load_sharing import MeshOptions, material_of, path_compliance
 
 
 def reference_load(gear: GearPair, torque: float) -> float:
-    """q_ref = F_n / L_mean [N/m] (load basis of the deformation curves)."""
+    """q_ref = F_n / L_mean [N/m] (load basis of the deformation curves); ``torque`` in
+    (0, gear.max_torque] N m (the model's validity limit, GearPair.max_torque)."""
+    torque = gear.check_torque(torque)
     f_n = torque / (gear.base_radius1 * math.cos(gear.base_helix_angle))
     l_mean = gear.transverse_contact_ratio * gear.face_width / math.cos(gear.base_helix_angle)
     return f_n / l_mean
@@ -69,8 +71,10 @@ def deformation_along_path(gear: GearPair = GearPair(), mu: float = 0.1, torque:
     if not (math.isfinite(mu) and 0 <= mu <= 0.5):
         raise ValueError(f"mu={mu!r} is outside the allowed range [0, 0.5]")
     q = reference_load(gear, torque) if load is None else float(load)
-    if not (math.isfinite(q) and q > 0):
-        raise ValueError(f"load={load!r} N/m must be finite and > 0")
+    q_max = reference_load(gear, gear.max_torque)
+    if not (math.isfinite(q) and 0 < q <= q_max):
+        raise ValueError(f"load={q:g} N/m is outside the allowed range (0, {q_max:.4g}] N/m (the load basis "
+                         "of GearPair.max_torque, the validity limit of the mesh model)")
     rho = np.linspace(gear.rho_start, gear.rho_end, n_points)
     rho = np.sort(np.concatenate([rho[np.abs(rho - gear.rho_pitch) > 1e-12], [gear.rho_pitch] * 2]))
     comp = path_compliance(gear, options, rho)

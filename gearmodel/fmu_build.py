@@ -112,14 +112,26 @@ class FmuConfig:
     def __post_init__(self) -> None:
         src = self.source
         try:
-            GearPair.from_dict(self.gear)
+            gear = GearPair.from_dict(self.gear)
         except (TypeError, ValueError) as exc:
             raise FmuConfigError(f"{src}: [gear] {exc}") from None
-        _check_table(self.table, src)
+        _check_table(self.table, src, gear)
+        variables = {v.name: v for v in HELICAL_GEAR_PAIR.parameters}
         for key, value in self.parameters.items():
             if key not in FMU_PARAMETERS:
                 raise FmuConfigError(f"{src}: unknown key parameters.{key}; allowed: {', '.join(FMU_PARAMETERS)}")
             _check_number(f"parameters.{key}", value, src)
+            # the contract's range: a start value outside it could never initialise the FMU
+            problem = variables[key].problem(value)
+            if problem:
+                raise FmuConfigError(f"{src}: parameters.{key}={value!r} is outside the allowed range "
+                                     f"{variables[key].range_text()} (the FMU could not initialise)")
+        if "mu" in self.parameters:
+            from gearmodel.load_sharing import MeshOptions
+            mu_max = max(self.table.get("mu_grid", MeshOptions().mu_grid))
+            if self.parameters["mu"] > mu_max:
+                raise FmuConfigError(f"{src}: parameters.mu={self.parameters['mu']!r} is outside the mesh table's "
+                                     f"range [0, {mu_max:g}] (table.mu_grid)")
         for key, value in self.inputs.items():
             if key not in ("T1", "T2"):
                 raise FmuConfigError(f"{src}: unknown key inputs.{key}; allowed: T1, T2")
@@ -160,15 +172,18 @@ class FmuConfig:
             raw = path.read_bytes()
         except OSError as exc:
             raise FmuConfigError(f"{path}: cannot be read: {exc.strerror}") from None
+        kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
         try:
-            if path.suffix.lower() == ".toml":
+            if kind == "TOML":
                 import tomllib
                 data = tomllib.loads(raw.decode("utf-8"))
             else:
                 data = json.loads(raw.decode("utf-8"))
+        except RecursionError:
+            raise FmuConfigError(f"{path}: not valid {kind}: nested too deeply (expected sections of "
+                                 "numbers, strings and booleans)") from None
         except (UnicodeDecodeError, ValueError) as exc:
-            raise FmuConfigError(f"{path}: not valid {'TOML' if path.suffix.lower() == '.toml' else 'JSON'}: "
-                                 f"{exc}") from None
+            raise FmuConfigError(f"{path}: not valid {kind}: {exc}") from None
         return cls.from_dict(data, source=str(path))
 
     def gear_pair(self) -> GearPair:
@@ -179,12 +194,19 @@ class FmuConfig:
 
 
 def _check_number(key, value, src) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise FmuConfigError(f"{src}: {key}={value!r} must be a finite number")
+    from gearmodel.geometry import short_repr
+
+    try:
+        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+    except OverflowError:  # an integer beyond the float range
+        ok = False
+    if not ok:
+        raise FmuConfigError(f"{src}: {key}={short_repr(value)} must be a finite number")
 
 
-def _check_table(table: dict, src: str) -> None:
-    from gearmodel.load_sharing import MeshOptions
+def _check_table(table: dict, src: str, gear: GearPair | None = None) -> None:
+    from gearmodel.geometry import short_repr
+    from gearmodel.load_sharing import MeshOptions, check_table_size
 
     allowed = ["torque"] + [p for p in inspect.signature(MeshOptions).parameters]
     for key in table:
@@ -194,10 +216,37 @@ def _check_table(table: dict, src: str) -> None:
         _check_number("table.torque", table["torque"], src)
         if table["torque"] <= 0:
             raise FmuConfigError(f"{src}: table.torque={table['torque']!r} N m must be > 0")
+    # the types first, naming the key: a string "false" would be a true plane_strain
+    defaults = MeshOptions()
+    for key, value in table.items():
+        if key == "torque":
+            continue
+        default = getattr(defaults, key)
+        if isinstance(default, bool):
+            if not isinstance(value, bool):
+                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be true or false (a boolean)")
+        elif isinstance(default, str):
+            if not isinstance(value, str):
+                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be a string")
+        elif isinstance(default, tuple):
+            if not isinstance(value, (list, tuple)):
+                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be a list of numbers")
+            for item in value:
+                _check_number(f"table.{key}[]", item, src)
+        elif isinstance(value, bool) or not isinstance(value, int):
+            raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be an integer")
     try:
-        MeshOptions(**{k: v for k, v in table.items() if k != "torque"})
+        options = MeshOptions(**{k: v for k, v in table.items() if k != "torque"})
     except (TypeError, ValueError) as exc:
         raise FmuConfigError(f"{src}: [table] {exc}") from None
+    if gear is not None:
+        try:
+            if "torque" in table:
+                gear.check_torque(table["torque"], "table.torque")
+            check_table_size(gear, options, names={k: f"table.{k}" for k in
+                                                   ("n_phase", "n_slices", "mu_grid", "n_profile", "n_gauss")})
+        except ValueError as exc:
+            raise FmuConfigError(f"{src}: {exc}") from None
 
 
 # ---------------------------------------------------------------------- mesh table (cached)

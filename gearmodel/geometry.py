@@ -63,11 +63,24 @@ def inverse_involute(value: float) -> float:
     return alpha
 
 
+def short_repr(value, limit: int = 60) -> str:
+    """repr(value) cut to ``limit`` characters, for one-line error messages."""
+    try:
+        text = repr(value)
+    except (RecursionError, ValueError):  # a deeply nested list, an int of a million digits
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
 def _check_finite(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}={value!r} must be a real number")
-    if not math.isfinite(float(value)):
-        raise ValueError(f"{name}={value!r} must be finite")
+        raise ValueError(f"{name}={short_repr(value)} must be a real number")
+    try:
+        finite = math.isfinite(float(value))
+    except OverflowError:  # an integer beyond the float range
+        finite = False
+    if not finite:
+        raise ValueError(f"{name}={short_repr(value)} must be finite")
 
 
 def _check_range(name: str, value, lo, hi, lo_open=True, hi_open=True, unit="") -> None:
@@ -78,12 +91,26 @@ def _check_range(name: str, value, lo, hi, lo_open=True, hi_open=True, unit="") 
     if bad_lo or bad_hi:
         lb = "(" if lo_open else "["
         rb = ")" if hi_open else "]"
-        raise ValueError(f"{name}={v!r}{unit} is outside the allowed range {lb}{lo}, {hi}{rb}{unit}")
+        raise ValueError(f"{name}={v!r}{unit} is outside the allowed range {lb}{lo:g}, {hi:g}{rb}{unit}")
 
 
 #: Root radius over rim inner radius of the paper case's blanks (pinion, gear): the
 #: defaults 50 mm and 317.5 mm bores divided into the root radii 73.62 mm and 255.13 mm.
 ROOT_TO_BORE = (73.6232009639376e-3 / 25e-3, 255.12714510714957e-3 / 158.75e-3)
+
+#: Physical ranges of the gear parameters (SI): normal module from fine-pitch (watch,
+#: instrument) gears to the largest mill gears; Young's modulus and density of the
+#: engineering gear materials, from polymers (E about 1-4 GPa, 900-1400 kg/m^3) to
+#: cemented carbide (E about 0.6 TPa, 15600 kg/m^3).
+MODULE_RANGE = (5e-5, 0.1)
+YOUNGS_MODULUS_RANGE = (5e8, 1e12)
+DENSITY_RANGE = (500.0, 25000.0)
+#: Validity limit of the quasi-static mesh model in torque: the nominal Hertz pressure at
+#: the pitch point p_0 = sqrt(q E* / (pi R)) may reach this fraction of the contact modulus
+#: E* (p_0 = 2.3 GPa for steel, beyond the static contact strength of case-hardened steel;
+#: the contact half-width is then 2 x 0.02 = 4 % of the radius of curvature R, the end of
+#: Hertz's small-strain theory). See :attr:`GearPair.max_torque`.
+HERTZ_PRESSURE_LIMIT = 0.02
 
 
 @dataclass(frozen=True)
@@ -105,7 +132,7 @@ class GearPair:
     z1, z2 : int
         Numbers of teeth of pinion (driver) and gear, >= 6.
     normal_module : float
-        m_n [m].
+        m_n [m], in [5e-5, 0.1] m (MODULE_RANGE: fine-pitch to mill gears).
     normal_pressure_angle : float
         alpha_n [rad], in (10 deg, 35 deg).
     helix_angle : float
@@ -120,11 +147,15 @@ class GearPair:
         Bore (rim inner) diameters [m], > 0 and below the root diameter; None: the
         paper case's proportions (50 mm and 317.5 mm there).
     youngs_modulus : float
-        E [Pa], > 0 (same material for both gears).
+        E [Pa], in [5e8, 1e12] Pa (YOUNGS_MODULUS_RANGE: polymers to cemented carbide;
+        same material for both gears).
     poisson_ratio : float
         nu [-], in (0, 0.5).
     density : float
-        rho [kg/m^3], > 0.
+        rho [kg/m^3], in [500, 25000] kg/m^3 (DENSITY_RANGE).
+
+    The pinion torque the mesh model accepts is at most :attr:`max_torque` (the Hertz
+    validity limit HERTZ_PRESSURE_LIMIT; 15.7 kN m for the paper's set).
     """
 
     z1: int = 31
@@ -154,7 +185,7 @@ class GearPair:
             if int(v) < 6:
                 raise ValueError(f"{name}={v!r} is outside the allowed range [6, inf) teeth")
             object.__setattr__(self, name, int(v))
-        _check_range("normal_module", self.normal_module, 0.0, 1.0, unit=" m")
+        _check_range("normal_module", self.normal_module, *MODULE_RANGE, False, False, unit=" m")
         _check_range("normal_pressure_angle", self.normal_pressure_angle,
                      math.radians(10.0), math.radians(35.0), unit=" rad")
         _check_range("helix_angle", self.helix_angle, 0.0, math.radians(45.0),
@@ -165,9 +196,9 @@ class GearPair:
         _check_range("addendum_coeff", self.addendum_coeff, 0.0, 2.0)
         _check_range("dedendum_coeff", self.dedendum_coeff, 0.0, 2.5)
         _check_range("root_radius_coeff", self.root_radius_coeff, 0.0, 1.0, False)
-        _check_range("youngs_modulus", self.youngs_modulus, 0.0, math.inf, unit=" Pa")
+        _check_range("youngs_modulus", self.youngs_modulus, *YOUNGS_MODULUS_RANGE, False, False, unit=" Pa")
         _check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
-        _check_range("density", self.density, 0.0, math.inf, unit=" kg/m^3")
+        _check_range("density", self.density, *DENSITY_RANGE, False, False, unit=" kg/m^3")
         # The rack's straight flank must reach the base circle tangency depth, otherwise
         # the rack tip fillet removes involute material (undercut) [3].
         for i in (1, 2):
@@ -463,6 +494,44 @@ class GearPair:
         """Sum of all contact-line lengths at each phase [m]; its mean over a cycle is
         eps_alpha b / cos(beta_b)."""
         return self.contact_line_lengths(phase).sum(axis=1)
+
+    # ------------------------------------------------------------------ load capacity (model validity)
+    @cached_property
+    def max_torque(self) -> float:
+        """Largest pinion torque T1 [N m] the quasi-static mesh model accepts.
+
+        The torque at which the nominal Hertz pressure at the pitch point,
+        p_0 = sqrt(q E* / (pi R)), reaches HERTZ_PRESSURE_LIMIT E*: q = F_n / L_mean the mean
+        load per unit contact length (F_n = T1 / (r_b1 cos beta_b), L_mean = eps_alpha b /
+        cos beta_b), R the reduced radius of curvature of the flanks at the pitch point in
+        the normal section, E* = E / (2 (1 - nu^2)). For the paper's set 15.7 kN m, about 16
+        times its 1000 N m (p_0 = 0.57 GPa there).
+        """
+        cb = math.cos(self.base_helix_angle)
+        r1, r2 = self.rho_pitch / cb, (self.path_length - self.rho_pitch) / cb
+        r_red = r1 * r2 / (r1 + r2)
+        e_star = self.youngs_modulus / (2.0 * (1.0 - self.poisson_ratio ** 2))
+        q_max = math.pi * r_red * HERTZ_PRESSURE_LIMIT ** 2 * e_star
+        l_mean = self.transverse_contact_ratio * self.face_width / cb
+        return q_max * l_mean * self.base_radius1 * cb
+
+    def check_torque(self, torque, name: str = "torque") -> float:
+        """``torque`` [N m] as a float if within (0, max_torque], else ValueError naming it."""
+        _check_finite(name, torque)
+        t = float(torque)
+        if not 0.0 < t <= self.max_torque:
+            p_lim = HERTZ_PRESSURE_LIMIT * self.youngs_modulus / (2.0 * (1.0 - self.poisson_ratio ** 2))
+            raise ValueError(f"{name}={t:g} N m is outside the allowed range (0, {self.max_torque:.4g}] N m for "
+                             f"this gear set (above it the nominal Hertz pressure at the pitch point exceeds "
+                             f"{HERTZ_PRESSURE_LIMIT:g} E* = {p_lim / 1e9:.3g} GPa, beyond the validity of the "
+                             "linear-elastic mesh model)")
+        return t
+
+    def is_paper_set(self) -> bool:
+        """True for the reference paper's gear set (the defaults, to 1e-9 relative)."""
+        ref = GearPair().to_dict()
+        return all(math.isclose(float(v), float(ref[k]), rel_tol=1e-9, abs_tol=1e-15)
+                   for k, v in self.to_dict().items())
 
     # ------------------------------------------------------------------ blanks
     def blank_mass(self, gear: int) -> float:

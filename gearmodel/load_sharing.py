@@ -51,8 +51,17 @@ import numpy as np
 
 from .compliance import (SAINSOT_RANGE, Material, beam_compliance, foundation_compliance, hertz_compliance,
                          sainsot_arguments)
-from .geometry import GearPair
+from .geometry import GearPair, short_repr
 from .tooth_profile import tooth_profile
+
+#: Working-memory budget of one mesh-table build [bytes]; a build estimated above it is
+#: refused before anything is allocated (:func:`check_table_size`). 2 GB also bounds the
+#: time: about 30 s on one core at this size (the default table: 0.05 GB, 0.4 s).
+TABLE_MEMORY_LIMIT = 2e9
+#: Peak bytes per array element of the build's stages (measured): the load sharing per
+#: (mu, phase, tooth pair in contact, slice), the contact grid per (phase, candidate
+#: tooth pair, slice), the beam integral per (profile point, Gauss point).
+_BYTES_LOAD_SHARING, _BYTES_GRID, _BYTES_BEAM = 90, 65, 85
 
 
 @dataclass(frozen=True)
@@ -82,15 +91,21 @@ class MeshOptions:
         for name, lo in (("n_slices", 4), ("n_phase", 16), ("n_profile", 16), ("n_gauss", 8)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < lo or v > 100000:
-                raise ValueError(f"{name}={v!r} must be an integer in [{lo}, 100000]")
-        if self.foundation not in ("sainsot", "cornell"):
-            raise ValueError(f"foundation={self.foundation!r} is not one of 'sainsot', 'cornell'")
-        if self.hertz not in ("nonlinear", "linear"):
-            raise ValueError(f"hertz={self.hertz!r} is not one of 'nonlinear', 'linear'")
+                raise ValueError(f"{name}={short_repr(v)} must be an integer in [{lo}, 100000]")
+        if not isinstance(self.foundation, str) or self.foundation not in ("sainsot", "cornell"):
+            raise ValueError(f"foundation={short_repr(self.foundation)} is not one of 'sainsot', 'cornell'")
+        if not isinstance(self.hertz, str) or self.hertz not in ("nonlinear", "linear"):
+            raise ValueError(f"hertz={short_repr(self.hertz)} is not one of 'nonlinear', 'linear'")
+        if not isinstance(self.plane_strain, (bool, np.bool_)):  # "false" would be truthy
+            raise ValueError(f"plane_strain={short_repr(self.plane_strain)} must be true or false (a boolean)")
+        if not isinstance(self.mu_grid, (list, tuple, np.ndarray)) or not all(
+                isinstance(m, (int, float, np.integer, np.floating)) and not isinstance(m, (bool, np.bool_))
+                for m in self.mu_grid):
+            raise ValueError(f"mu_grid={short_repr(self.mu_grid)} must be a list of numbers")
         mu = tuple(float(m) for m in self.mu_grid)
         if not mu or mu[0] != 0.0 or any(b <= a for a, b in zip(mu, mu[1:])) or mu[-1] > 0.5 \
                 or not all(math.isfinite(m) for m in mu):
-            raise ValueError(f"mu_grid={self.mu_grid!r} must start at 0, increase strictly, and stay <= 0.5")
+            raise ValueError(f"mu_grid={short_repr(self.mu_grid)} must start at 0, increase strictly, and stay <= 0.5")
         object.__setattr__(self, "mu_grid", mu)
 
     def to_dict(self) -> dict:
@@ -116,6 +131,45 @@ class PathCompliance:
 
     def at(self, rho1):
         return (np.interp(rho1, self.rho1, self.c_struct), np.interp(rho1, self.rho1, self.c_cross))
+
+
+def tooth_pairs_in_contact(gear: GearPair) -> int:
+    """Upper estimate of the tooth pairs in contact during a mesh cycle, ceil(eps_gamma) + 1."""
+    return min(len(gear.tooth_pair_indices()), int(math.ceil(gear.total_contact_ratio)) + 1)
+
+
+def table_memory(gear: GearPair, options: MeshOptions, n_mu: int | None = None) -> float:
+    """Estimated peak working memory [bytes] of the mesh-table build of ``gear`` with
+    ``options`` (``n_mu`` friction coefficients, default len(options.mu_grid))."""
+    n_mu = len(options.mu_grid) if n_mu is None else int(n_mu)
+    load = n_mu * options.n_phase * tooth_pairs_in_contact(gear) * options.n_slices * _BYTES_LOAD_SHARING
+    grid = options.n_phase * len(gear.tooth_pair_indices()) * options.n_slices * _BYTES_GRID
+    beam = options.n_profile * options.n_gauss * _BYTES_BEAM
+    return float(max(load, grid, beam))
+
+
+def check_table_size(gear: GearPair, options: MeshOptions, n_mu: int | None = None, names=None) -> None:
+    """Refuse (ValueError) a mesh-table build estimated above TABLE_MEMORY_LIMIT, before it
+    allocates anything; the message names the options to lower. ``names`` maps option
+    names (n_phase, n_slices, mu_grid, n_profile, n_gauss) to how the caller spells them."""
+    need = table_memory(gear, options, n_mu)
+    if need <= TABLE_MEMORY_LIMIT:
+        return
+    nm = {"n_phase": "n_phase", "n_slices": "n_slices", "mu_grid": "mu_grid", "n_profile": "n_profile",
+          "n_gauss": "n_gauss", **(names or {})}
+    n_mu = len(options.mu_grid) if n_mu is None else int(n_mu)
+    pairs = tooth_pairs_in_contact(gear)
+    beam = options.n_profile * options.n_gauss * _BYTES_BEAM
+    if beam >= need:
+        what = (f"{nm['n_profile']}={options.n_profile} x {nm['n_gauss']}={options.n_gauss} "
+                f"(at most {TABLE_MEMORY_LIMIT / _BYTES_BEAM:.3g} profile x Gauss points)")
+    else:
+        limit = TABLE_MEMORY_LIMIT / (_BYTES_LOAD_SHARING * n_mu * pairs)
+        what = (f"{nm['n_phase']}={options.n_phase} x {nm['n_slices']}={options.n_slices} with {n_mu} friction "
+                f"coefficients ({nm['mu_grid']}) and up to {pairs} tooth pairs in contact (total contact ratio "
+                f"{gear.total_contact_ratio:.4g}); allowed: {nm['n_phase']} x {nm['n_slices']} <= {limit:.3g}")
+    raise ValueError(f"the mesh table would need about {need / 1e9:.3g} GB of working memory, more than the "
+                     f"{TABLE_MEMORY_LIMIT / 1e9:g} GB allowed: {what}")
 
 
 def material_of(gear: GearPair, options: MeshOptions) -> Material:
@@ -145,6 +199,10 @@ def path_compliance(gear: GearPair, options: MeshOptions = MeshOptions(), rho1=N
     if rho1 is None:
         rho1 = np.linspace(gear.rho_start, gear.rho_end, options.n_profile)
     rho1 = np.asarray(rho1, dtype=float)
+    if rho1.size * options.n_gauss * _BYTES_BEAM > TABLE_MEMORY_LIMIT:
+        raise ValueError(f"{rho1.size} profile points x n_gauss={options.n_gauss} would need about "
+                         f"{rho1.size * options.n_gauss * _BYTES_BEAM / 1e9:.3g} GB, more than the "
+                         f"{TABLE_MEMORY_LIMIT / 1e9:g} GB allowed")
     rho2 = gear.path_length - rho1
     parts = {}
     c_s = np.zeros_like(rho1)
@@ -186,6 +244,11 @@ def contact_grid(gear: GearPair, phase, n_slices: int) -> ContactGrid:
     """Where each slice of each tooth pair touches at each phase (exact slice overlap)."""
     phase = np.atleast_1d(np.asarray(phase, dtype=float))
     j = gear.tooth_pair_indices()
+    need = phase.size * j.size * n_slices * _BYTES_GRID
+    if need > TABLE_MEMORY_LIMIT:
+        raise ValueError(f"the contact grid of {phase.size} phases x n_slices={n_slices} x {j.size} candidate tooth "
+                         f"pairs (total contact ratio {gear.total_contact_ratio:.4g}) would need about "
+                         f"{need / 1e9:.3g} GB, more than the {TABLE_MEMORY_LIMIT / 1e9:g} GB allowed")
     ds = gear.face_width / n_slices
     s_lo = np.arange(n_slices) * ds
     t = gear.axial_stagger
@@ -233,7 +296,13 @@ def solve_load_sharing(gear: GearPair, grid: ContactGrid, comp: PathCompliance, 
     """
     if not (math.isfinite(torque) and torque > 0):
         raise ValueError(f"torque={torque!r} N m must be finite and > 0")
+    torque = gear.check_torque(torque)
     mu = np.atleast_1d(np.asarray(mu, dtype=float))
+    need = mu.size * grid.weight.size * _BYTES_LOAD_SHARING
+    if need > TABLE_MEMORY_LIMIT:
+        raise ValueError(f"the load sharing of {mu.size} friction coefficients x {grid.weight.shape[0]} phases x "
+                         f"{grid.weight.shape[1]} tooth pairs x {grid.weight.shape[2]} slices would need about "
+                         f"{need / 1e9:.3g} GB, more than the {TABLE_MEMORY_LIMIT / 1e9:g} GB allowed")
     cb = math.cos(gear.base_helix_angle)
     mup = (mu / cb)[:, None, None, None]
     w = grid.weight[None]

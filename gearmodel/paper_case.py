@@ -114,6 +114,7 @@ def plot_fmu_run(res, summary: dict, out_dir: str) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .report import atomic_path
     from .simulation import amplitude_spectrum
 
     files = []
@@ -130,23 +131,25 @@ def plot_fmu_run(res, summary: dict, out_dir: str) -> list:
     axs[1].plot(t[last], res["F_mesh"][last] / 1e3)
     axs[1].set_ylabel("mesh force [kN]")
     axs[2].plot(t[last], res["dte"][last] * 1e6)
-    axs[2].set_ylabel("DTE [um]")
+    axs[2].set_ylabel("DTE [µm]")
     axs[2].set_xlabel("time [s]")
     fig.suptitle("HelicalGearPair FMU in fmpy: last four mesh cycles")
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fmu_timeseries.png"), dpi=110)
+    with atomic_path(os.path.join(out_dir, "fmu_timeseries.png")) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     files.append("fmu_timeseries.png")
 
     fig, axs = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, (y, z, name) in zip(axs, (("y1", "z1", "pinion"), ("y2", "z2", "gear"))):
         ax.plot(res[y][m] * 1e6, res[z][m] * 1e6, lw=0.6)
-        ax.set_xlabel(f"{y} [um]")
-        ax.set_ylabel(f"{z} [um]")
+        ax.set_xlabel(f"{y} [µm]")
+        ax.set_ylabel(f"{z} [µm]")
         ax.set_title(f"{name} centre orbit (y-z)")
         ax.ticklabel_format(useOffset=False)
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fmu_orbits.png"), dpi=110)
+    with atomic_path(os.path.join(out_dir, "fmu_orbits.png")) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     files.append("fmu_orbits.png")
 
@@ -157,10 +160,11 @@ def plot_fmu_run(res, summary: dict, out_dir: str) -> list:
         ax.axvline(k * fm, color="r", ls=":", lw=0.8)
     ax.set_xlim(0, 9 * fm)
     ax.set_xlabel("frequency [Hz] (dotted: mesh harmonics)")
-    ax.set_ylabel("DTE amplitude [um]")
+    ax.set_ylabel("DTE amplitude [µm]")
     ax.set_title("Spectrum of the dynamic transmission error")
     fig.tight_layout()
-    fig.savefig(os.path.join(out_dir, "fmu_spectrum.png"), dpi=110)
+    with atomic_path(os.path.join(out_dir, "fmu_spectrum.png")) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     files.append("fmu_spectrum.png")
     return files
@@ -202,10 +206,12 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
     if backend == "native":
         summ["backends"] = compare_backends(res, out_dir, duration, step, mu)
     summ["figures"] = plot_fmu_run(res, summ, out_dir)
-    with open(os.path.join(out_dir, "fmu_summary.json"), "w") as fh:
-        json.dump(summ, fh, indent=2)
+    from .report import atomic_path, write_text_atomic
+
+    write_text_atomic(os.path.join(out_dir, "fmu_summary.json"), json.dumps(summ, indent=2))
     header = ",".join(("time",) + OUTPUTS)
-    np.savetxt(os.path.join(out_dir, "fmu_outputs.csv"), np.column_stack([res[k] for k in ("time",) + OUTPUTS]),
-               delimiter=",", header=header, comments="")
+    with atomic_path(os.path.join(out_dir, "fmu_outputs.csv")) as tmp:
+        np.savetxt(tmp, np.column_stack([res[k] for k in ("time",) + OUTPUTS]), delimiter=",", header=header,
+                   comments="")
     summ["report"] = report
     return summ

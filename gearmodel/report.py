@@ -2,7 +2,7 @@
 
 Runs the chain geometry -> load sharing -> deformation -> mesh-stiffness table for the
 paper's gear set (and its spur version) and compares with the figures the paper
-quotes (pitch point xi = 2.04, jump 0.12 um = 12 %, 0.058 um away from the pitch
+quotes (pitch point xi = 2.04, jump 0.12 µm = 12 %, 0.058 µm away from the pitch
 point, spur up to 25 %). Plots need matplotlib (``pip install gearmodel[plots]``).
 
 References
@@ -12,10 +12,12 @@ References
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import time
+import uuid
 from types import MappingProxyType
 
 import numpy as np
@@ -31,6 +33,36 @@ from .mesh_table import mesh_stiffness_table
 PAPER = MappingProxyType({"xi_pitch": 2.04, "jump_um": 0.12, "jump_percent": 12.0, "max_dev_away_um": 0.058,
                           "spur_jump_percent": 25.0})
 MU_SWEEP = (0.02, 0.05, 0.1, 0.15)
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Write a file atomically: yields a temporary path beside ``path`` (same directory,
+    same suffix, so that writers that infer the format from it still do), which replaces
+    ``path`` (os.replace) when the block ends without an exception and is removed otherwise.
+    A reader never sees a half-written or empty output file."""
+    path = os.fspath(path)
+    folder, name = os.path.split(os.path.abspath(path))
+    while True:  # like tempfile.mkstemp, but with the umask's permissions of an ordinary new file
+        tmp = os.path.join(folder, f".{name}.{uuid.uuid4().hex[:12]}{os.path.splitext(name)[1]}")
+        try:
+            os.close(os.open(tmp, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666))
+            break
+        except FileExistsError:
+            continue
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise
+
+
+def write_text_atomic(path, text: str) -> None:
+    """``text`` into ``path`` (UTF-8) through :func:`atomic_path`."""
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8") as fh:
+        fh.write(text)
 
 
 def _progress(iterable, desc):
@@ -61,7 +93,7 @@ def paper_summary(gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU, torque
     spur_table = mesh_stiffness_table(spur, options, torque)
     cb = math.cos(gear.base_helix_angle)
     k = table.k_mesh[0]
-    k_t_per_b = k * cb ** 2 / gear.face_width * 1e-9  # N/(mm um)
+    k_t_per_b = k * cb ** 2 / gear.face_width * 1e-9  # N/(mm µm)
 
     def mesh_effect(tab):
         d = (tab.row("ste", w_mu) - tab.ste[0]) / tab.ste[0]
@@ -75,6 +107,7 @@ def paper_summary(gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU, torque
                          "max_dev_away_um": d["max_dev_away"] * 1e6, "spur_jump_percent": s["jump_percent"]}
     i_max = int(np.argmax(dist["f"]))
     return {
+        "paper_gear_set": gear.is_paper_set(),
         "xi_pitch": gear.xi_pitch,
         "max_load_xi": float(dist["xi"][i_max]),
         "max_load_N_per_m": float(dist["f"][i_max]),
@@ -110,22 +143,28 @@ def paper_summary(gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU, torque
 
 def comparison_markdown(s: dict) -> str:
     """The paper's figures beside ours, one sentence per difference."""
+    # The jump and the deviation away from the pitch point are linear in mu: their ratios
+    # come from the mu sweep, so that they exist at mu = 0 too.
+    sweep_mu, sweep = max(((float(k), v) for k, v in s["mu_sweep"].items()), key=lambda kv: kv[0])
+    per_mu = sweep["jump_percent"] / sweep_mu  # jump [%] per unit mu
+    mu_for_paper = f"{PAPER['jump_percent'] / per_mu:.2f}" if per_mu > 0 else "n/a"
+    dev_ratio = f"{sweep['max_dev_away_um'] / sweep['jump_um']:.2f}" if sweep["jump_um"] else "n/a"
     rows = [
         ("pitch-point profile parameter xi_C", f"{PAPER['xi_pitch']}", f"{s['xi_pitch']:.4f}",
          "Exact geometry: xi_C = z1 tan(alpha_wt) / (2 pi); agrees."),
         ("xi of the largest load intensity", f"at the pitch point, {PAPER['xi_pitch']}", f"{s['max_load_xi']:.3f}",
          "The slice stiffness (reciprocal compliance) peaks near mid-profile, so the load does too; "
          "a difference of a few hundredths comes from the gear-side compliance and the Hertz law."),
-        ("deformation jump at the pitch point", f"{PAPER['jump_um']} um", f"{s['jump_um']:.3f} um",
+        ("deformation jump at the pitch point", f"{PAPER['jump_um']} µm", f"{s['jump_um']:.3f} µm",
          f"Our absolute value is on the load basis {s['load_basis_N_per_m'] / 1e3:.1f} kN/m (the full "
-         "nominal load); the paper's 0.12 um being 12 % implies a frictionless deformation of ~1 um, i.e. a "
+         "nominal load); the paper's 0.12 µm being 12 % implies a frictionless deformation of ~1 µm, i.e. a "
          "load about 20x smaller, so compare the relative value."),
         ("jump relative to the frictionless deformation", f"{PAPER['jump_percent']:g} %", f"{s['jump_percent']:.2f} % (mu = {s['mu']})",
          "The jump is linear in mu (2 mu' c_x / c); with our beam, Sainsot foundation and Hertz "
-         f"compliances 12 % would need mu of about {0.12 / (s['jump_percent'] / 100.0 / s['mu']):.2f}, so the "
+         f"compliances 12 % would need mu of about {mu_for_paper}, so the "
          "paper's effective mu or its (unprinted) friction compliance is larger than ours."),
-        ("largest deviation away from the pitch point", f"{PAPER['max_dev_away_um']} um", f"{s['max_dev_away_um']:.3f} um",
-         f"Same load basis as the jump; the ratio deviation/jump is {s['max_dev_away_um'] / s['jump_um']:.2f} "
+        ("largest deviation away from the pitch point", f"{PAPER['max_dev_away_um']} µm", f"{s['max_dev_away_um']:.3f} µm",
+         f"Same load basis as the jump; the ratio deviation/jump is {dev_ratio} "
          "here vs 0.48 in the paper, because our cross-compliance grows toward the tips."),
         ("spur version of the pair", f"up to {PAPER['spur_jump_percent']:g} %", f"{s['spur_jump_percent']:.2f} % (local), "
          f"{s['spur_mesh_ste_change_percent']:.2f} % (mesh STE) vs helical {s['mesh_ste_change_percent']:.2f} %",
@@ -134,23 +173,26 @@ def comparison_markdown(s: dict) -> str:
          "smooths the jump, as the paper argues; 25 % is a literature value for spur gears, not computed "
          "in the paper."),
         ("mean mesh stiffness per face width (transverse)", "not given",
-         f"{s['k_transverse_mean_N_per_mm_um']:.2f} N/(mm um)",
-         f"ISO 6336-1 method B gives c_gamma_alpha = {s['iso6336_c_gamma_alpha']:.2f} N/(mm um) "
+         f"{s['k_transverse_mean_N_per_mm_um']:.2f} N/(mm·µm)",
+         f"ISO 6336-1 method B gives c_γα = {s['iso6336_c_gamma_alpha']:.2f} N/(mm·µm) "
          f"(difference {100 * (s['k_transverse_mean_N_per_mm_um'] / s['iso6336_c_gamma_alpha'] - 1):+.1f} %)."),
     ]
-    out = ["# Paper reproduction: the paper's figures beside ours", "",
-           f"Load basis of every absolute deformation: {s['load_basis']} = "
-           f"{s['load_basis_N_per_m'] / 1e3:.2f} kN/m. Friction coefficient mu = {s['mu']} "
-           "(the paper gives none).", "",
-           "| quantity | paper | gearmodel | why they differ |", "|---|---|---|---|"]
+    out = ["# Paper reproduction: the paper's figures beside ours", ""]
+    if not s.get("paper_gear_set", True):
+        out += ["**This is not the paper's gear set**: the paper column holds the paper's figures for its own "
+                "set (z = 31/102, m_n = 4.5 mm, β = 28.34°), for orientation only.", ""]
+    out += [f"Load basis of every absolute deformation: {s['load_basis']} = "
+            f"{s['load_basis_N_per_m'] / 1e3:.2f} kN/m. Friction coefficient μ = {s['mu']} "
+            "(the paper gives none).", "",
+            "| quantity | paper | gearmodel | why they differ |", "|---|---|---|---|"]
     out += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
     out += ["", "## Jump over the friction coefficient", "",
-            "| mu | jump [um] | jump [%] | max deviation away [um] | spur jump [%] |", "|---|---|---|---|---|"]
+            "| μ | jump [µm] | jump [%] | max deviation away [µm] | spur jump [%] |", "|---|---|---|---|---|"]
     for m, v in s["mu_sweep"].items():
         out.append(f"| {m} | {v['jump_um']:.3f} | {v['jump_percent']:.2f} | {v['max_dev_away_um']:.3f} | "
                    f"{v['spur_jump_percent']:.2f} |")
     out += ["", "The jump is linear in mu (the friction cross-compliance enters linearly); at a fixed input "
-            f"torque the change of the normal load partly cancels it (jump {s['jump_fixed_torque_um']:.3f} um "
+            f"torque the change of the normal load partly cancels it (jump {s['jump_fixed_torque_um']:.3f} µm "
             f"at mu = {s['mu']}).", ""]
     return "\n".join(out)
 
@@ -165,9 +207,9 @@ def write_figures(s: dict, out_dir: str) -> list:
     files = []
 
     def save(fig, name):
-        path = os.path.join(out_dir, name)
         fig.tight_layout()
-        fig.savefig(path, dpi=120)
+        with atomic_path(os.path.join(out_dir, name)) as tmp:
+            fig.savefig(tmp, dpi=120)
         plt.close(fig)
         files.append(name)
 
@@ -179,7 +221,7 @@ def write_figures(s: dict, out_dir: str) -> list:
     ax.axvline(s["xi_pitch"], color="k", ls="--", lw=0.8, label="pitch point")
     ax.set_xlabel("pinion profile parameter xi [-]")
     ax.set_ylabel("load per unit contact length f [kN/m]")
-    ax.set_title("Load along the contact lines (mesh phase 0, mu = 0)")
+    ax.set_title("Load along the contact lines (mesh phase 0, μ = 0)")
     ax.legend()
     save(fig, "load_distribution.png")
 
@@ -188,11 +230,11 @@ def write_figures(s: dict, out_dir: str) -> list:
         dd = d[key]
         fig, ax = plt.subplots(figsize=(7, 4))
         ax.plot(dd["xi"], dd["delta_0"] * 1e6, label="without friction")
-        ax.plot(dd["xi"], dd["delta_mu"] * 1e6, label=f"with friction mu={dd['mu']} (same load)")
+        ax.plot(dd["xi"], dd["delta_mu"] * 1e6, label=f"with friction μ = {dd['mu']} (same load)")
         ax.plot(dd["xi"], dd["delta_mu_torque"] * 1e6, ":", label="with friction (same torque)")
         ax.axvline(dd["xi_pitch"], color="k", ls="--", lw=0.8)
         ax.set_xlabel("pinion profile parameter xi [-]")
-        ax.set_ylabel("tooth-pair deformation [um]")
+        ax.set_ylabel("tooth-pair deformation [µm]")
         ax.set_title(f"Deformation along the line of action ({title}); load {dd['load'] / 1e3:.0f} kN/m, "
                      f"jump {dd['jump_percent']:.1f} %", fontsize=9)
         ax.legend()
@@ -205,8 +247,8 @@ def write_figures(s: dict, out_dir: str) -> list:
     ax.axvline(dd["xi_pitch"], color="k", ls="--", lw=0.8)
     ax.axhline(0, color="k", lw=0.5)
     ax.set_xlabel("pinion profile parameter xi [-]")
-    ax.set_ylabel("friction-induced deformation change [um]")
-    ax.set_title(f"Delta delta, mu = {dd['mu']}")
+    ax.set_ylabel("friction-induced deformation change [µm]")
+    ax.set_title(f"Pitch-point jump of the tooth deflection, μ = {dd['mu']}")
     ax.legend()
     save(fig, "deformation_change.png")
 
@@ -215,11 +257,12 @@ def write_figures(s: dict, out_dir: str) -> list:
         tab = d[key]
         fig, ax = plt.subplots(figsize=(7, 4))
         ax.plot(tab.phase, tab.k_mesh[0] / 1e9, label="without friction")
-        ax.plot(tab.phase, tab.row("k_mesh", d["w_mu"]) / 1e9, "--", label=f"with friction mu = {s['mu']:.3g}")
+        ax.plot(tab.phase, tab.row("k_mesh", d["w_mu"]) / 1e9, "--", label=f"with friction μ = {s['mu']:.3g}")
         ax.set_xlabel("mesh phase [mesh cycles]")
-        ax.set_ylabel("mesh stiffness k_e along the tooth normal [N/um]")
-        ax.set_title(f"Mesh stiffness over a mesh cycle ({title})")
-        ax.legend()
+        ax.set_ylabel("mesh stiffness k_e [N/µm]")
+        ax.set_title(f"Mesh stiffness along the tooth normal over a mesh cycle ({title})")
+        # below the axes: the spur pair's stiffness fills the whole plot, any inside spot covers a curve
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=2, frameon=False)
         save(fig, name)
     return files
 
@@ -230,11 +273,10 @@ def write_report(out_dir: str, gear: GearPair = GearPair(), mu: float = PAPER_CA
     """Write summary.json, comparison.md and (if ``figures``) the PNG figures to ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)
     s = paper_summary(gear, mu, torque, options, friction_model)
+    markdown = comparison_markdown(s)  # before any file is written: an error leaves none behind
     files = write_figures(s, out_dir) if figures else []
     public = {k: v for k, v in s.items() if not k.startswith("_")}
     public["figures"] = files
-    with open(os.path.join(out_dir, "summary.json"), "w") as fh:
-        json.dump(public, fh, indent=2)
-    with open(os.path.join(out_dir, "comparison.md"), "w") as fh:
-        fh.write(comparison_markdown(s))
+    write_text_atomic(os.path.join(out_dir, "summary.json"), json.dumps(public, indent=2))
+    write_text_atomic(os.path.join(out_dir, "comparison.md"), markdown)
     return public

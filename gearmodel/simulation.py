@@ -47,6 +47,20 @@ SERIES_UNITS = MappingProxyType({
 })
 
 
+#: Work bounds of one run, checked before anything is allocated: output samples
+#: (duration / dt_out; about 250 bytes each in memory, 1e6 = 250 MB, and as many CSV rows)
+#: and internal integration steps (about 5 us each: 1e7 = about a minute).
+MAX_OUTPUT_SAMPLES = 1_000_000
+MAX_INTERNAL_STEPS = 10_000_000
+#: Default output step: at least this many samples per period of the highest natural
+#: frequency (and at least MIN_SAMPLES_PER_MESH per mesh cycle), see :func:`default_dt_out`.
+SAMPLES_PER_MODE_PERIOD = 4
+MIN_SAMPLES_PER_MESH = 32
+#: Validity of the results: the dynamic transmission error may reach this fraction of the
+#: normal module (the paper case runs at 0.3 %; at the gear set's torque limit about 5 %).
+DTE_LIMIT_MODULE_FRACTION = 0.1
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """A recorded run. ``series`` maps the names of SERIES_UNITS to arrays (N,)."""
@@ -79,6 +93,37 @@ def _as_function(value, name):
     return lambda t: v
 
 
+def default_dt_out(pm: dy.PreparedModel, omega1: float) -> float:
+    """The default output step [s]: T_mesh / N, N the smallest power of two >= 32 that gives
+    at least SAMPLES_PER_MODE_PERIOD samples per period of the highest natural frequency
+    (128 for the paper case: 50 us, 7.7 samples per period of its 2.58 kHz mode). A power
+    of two keeps the mesh harmonics on the output grid and, with the default internal step
+    of two table intervals (256 phases), one internal step per output step. T_mesh / 32
+    would put the 16th mesh harmonic (2.49 kHz, beside the 2.58 kHz mode) at Nyquist."""
+    t_mesh = pm.pitch / omega1
+    f_top = max(float(np.max(dy.natural_frequencies(pm))), pm.f_max)
+    n = max(MIN_SAMPLES_PER_MESH, SAMPLES_PER_MODE_PERIOD * f_top * t_mesh)
+    return t_mesh / 2.0 ** math.ceil(math.log2(n) - 1e-9)
+
+
+def _gear_of(table: MeshTable):
+    from .geometry import GearPair
+    try:
+        return GearPair.from_dict(table.gear) if table.gear else None
+    except (TypeError, ValueError):
+        return None
+
+
+def _check_torque(name, values, limit, what):
+    """Torques ``values`` [N m] within [lo, hi] = limit, else ValueError naming ``name``."""
+    lo, hi = limit
+    v = np.asarray(values, dtype=float)
+    bad = ~np.isfinite(v) | (v < lo) | (v > hi)
+    if np.any(bad):
+        first = float(v[np.argmax(bad)])
+        raise ValueError(f"{name}={first:g} N m is outside the allowed range [{lo:.4g}, {hi:.4g}] N m ({what})")
+
+
 def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParameters(), duration: float = 0.5,
              dt_out: float | None = None, T1=None, T2=None, load: str = "speed", omega1: float | None = None,
              settle: float | None = None, max_step: float | None = None) -> SimulationResult:
@@ -89,17 +134,25 @@ def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParamete
     table : MeshTable (its mu grid must contain params.mu).
     params : DynamicParameters; T1 and omega1 default to params.T1, params.omega1.
     duration : simulated time [s], > 0.
-    dt_out : output (communication) interval [s]; default 1/32 of a mesh period.
+    dt_out : output (communication) interval [s]; default :func:`default_dt_out` (a
+        power-of-two fraction of the mesh period with at least four samples per period of
+        the highest natural frequency: T_mesh / 128 for the paper case).
     T1 : input torque [N m], a number or a function of time t [s] (held constant over
-        each output interval, as in the FMU).
-    T2 : load torque [N m], number or function of t. With ``load="speed"`` it is the
-        feed-forward of the speed-regulating load (default: the phase-averaged
-        quasi-static load torque of T1(0)); with ``load="torque"`` the prescribed load
-        (default the same value).
+        each output interval, as in the FMU); within [0, T_max], T_max the gear set's
+        validity limit (GearPair.max_torque: 15.7 kN m for the paper's set).
+    T2 : load torque [N m], number or function of t, within [-T_max, T_max] r_b2 / r_b1.
+        With ``load="speed"`` it is the feed-forward of the speed-regulating load
+        (default: the phase-averaged quasi-static load torque of T1(0)); with
+        ``load="torque"`` the prescribed load (default the same value).
     load : "speed" (regulated at omega1) or "torque".
     settle : start of the steady-state window [s]; default 20 mesh cycles (capped at
         half the duration).
     max_step : cap of the internal step [s] (see dynamics.internal_step).
+
+    Work is bounded before anything is allocated: at most MAX_OUTPUT_SAMPLES output
+    samples (duration / dt_out) and MAX_INTERNAL_STEPS internal steps. A run whose dynamic
+    transmission error leaves DTE_LIMIT_MODULE_FRACTION of the normal module (or is not
+    finite) is refused: the linear mesh model does not hold there.
     """
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration={duration!r} s must be finite and > 0")
@@ -111,36 +164,59 @@ def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParamete
         raise ValueError(f"omega1={omega1!r} rad/s must be finite and > 0")
     t_mesh = pm.pitch / omega1
     if dt_out is None:
-        dt_out = t_mesh / 32.0
+        dt_out = default_dt_out(pm, omega1)
         if duration < 4.0 * t_mesh:
             raise ValueError(f"duration={duration!r} s is shorter than four mesh cycles ({4.0 * t_mesh:.4g} s at "
                              f"{omega1:.4g} rad/s): too short for steady-state statistics and spectra")
     dt_out = float(dt_out)
     if not (math.isfinite(dt_out) and 0 < dt_out <= duration):
         raise ValueError(f"dt_out={dt_out!r} s must be in (0, duration={duration!r} s]")
-    f1 = _as_function(params.T1 if T1 is None else T1, "T1")
-    t1_0 = float(f1(0.0))
-    f2 = _as_function(dy.mean_load_torque(pm, t1_0) if T2 is None else T2, "T2")
+    if max_step is not None and not (isinstance(max_step, (int, float)) and math.isfinite(max_step)
+                                     and max_step > 0):
+        raise ValueError(f"max_step={max_step!r} s must be finite and > 0")
     settle = min(20.0 * t_mesh, 0.5 * duration) if settle is None else float(settle)
     if not (math.isfinite(settle) and 0 <= settle < duration):
         raise ValueError(f"settle={settle!r} s must be in [0, duration)")
-    n_out = int(round(duration / dt_out))
+    # bound the work before allocating: output samples, then internal steps
+    samples = duration / dt_out
+    if samples > MAX_OUTPUT_SAMPLES:
+        raise ValueError(f"dt_out={dt_out:g} s over duration={duration:g} s gives {samples:.3g} output samples, more "
+                         f"than the {MAX_OUTPUT_SAMPLES:.0e} allowed (about 250 bytes each); shorten the duration "
+                         f"to at most {MAX_OUTPUT_SAMPLES * dt_out:.3g} s or raise dt_out to at least "
+                         f"{duration / MAX_OUTPUT_SAMPLES:.3g} s")
+    n_out = max(1, int(round(samples)))
+    n_sub, h = dy.internal_step(pm, dt_out, max_step)
+    if n_out * n_sub > MAX_INTERNAL_STEPS:
+        raise ValueError(f"{n_out * n_sub:.3g} internal steps of {h:.3g} s (max_step={max_step!r} s, dt_out="
+                         f"{dt_out:.3g} s) over duration={duration:g} s, more than the {MAX_INTERNAL_STEPS:.0e} "
+                         f"allowed (about a minute); raise max_step (the automatic step is {pm.h_max:.3g} s) or "
+                         f"shorten the duration to at most {MAX_INTERNAL_STEPS / n_sub * dt_out:.3g} s")
+    tt = np.arange(n_out + 1) * dt_out
+    f1 = _as_function(params.T1 if T1 is None else T1, "T1")
+    t1s = np.array([float(f1(t)) for t in tt])
+    t1_0 = float(t1s[0])
+    gear = _gear_of(table)
+    ratio = pm.rb2 / pm.rb1
+    if gear is not None:
+        t_max = gear.max_torque
+        _check_torque("T1", t1s, (0.0, t_max), "the gear set's validity limit GearPair.max_torque, T1 >= 0")
+    f2 = _as_function(dy.mean_load_torque(pm, t1_0) if T2 is None else T2, "T2")
+    t2s = np.array([float(f2(t)) for t in tt])
+    if gear is not None:
+        _check_torque("T2", t2s, (-t_max * ratio, t_max * ratio),
+                      "the gear set's validity limit GearPair.max_torque times r_b2/r_b1")
     omega_ref = omega1 if load == "speed" else None
     x = dy.static_equilibrium(pm, None, t1_0, omega1)
     xs = np.empty((n_out + 1, dy.N_STATE))
     xs[0] = x
-    t1s = np.empty(n_out + 1)
-    t2s = np.empty(n_out + 1)
-    tt = np.arange(n_out + 1) * dt_out
     wall = time.perf_counter()
     for j in range(n_out):
-        t1s[j], t2s[j] = f1(tt[j]), f2(tt[j])
         x = dy.advance(x, tt[j], dt_out, t1s[j], t2s[j], pm, max_step=max_step, omega_ref=omega_ref)
         xs[j + 1] = x
     wall = time.perf_counter() - wall
-    t1s[-1], t2s[-1] = f1(tt[-1]), f2(tt[-1])
     t2_load = dy.load_torque(xs, t2s, pm, omega_ref)
     mo = dy.mesh_outputs(xs, pm)
+    _check_validity(mo["dte"], xs, gear, pm)
     series = {"t": tt}
     for i, name in enumerate(dy.STATE_NAMES):
         series[name] = xs[:, i]
@@ -153,6 +229,21 @@ def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParamete
                             wall_time=wall, table_hash=table.content_hash,
                             extra={"omega1": omega1, "dt_out": dt_out, "duration": duration,
                                    "internal_step": dy.internal_step(pm, dt_out, max_step)[1]})
+
+
+def _check_validity(dte, xs, gear, pm) -> None:
+    """Refuse a run whose DTE leaves DTE_LIMIT_MODULE_FRACTION of the normal module."""
+    # without the gear's parameters: m_n from the normal base pitch p_bt cos(beta_b) =
+    # pi m_n cos(alpha_n), p_bt = r_b1 (2 pi / z1), with alpha_n = 20 deg
+    m_n = gear.normal_module if gear is not None else \
+        pm.rb1 * pm.pitch * pm.cb / (math.pi * math.cos(math.radians(20.0)))
+    limit = DTE_LIMIT_MODULE_FRACTION * m_n
+    worst = float(np.max(np.abs(dte))) if np.all(np.isfinite(dte)) and np.all(np.isfinite(xs)) else math.inf
+    if not worst <= limit:
+        raise ValueError(f"the dynamic transmission error reached {worst * 1e6:.4g} µm, more than "
+                         f"{DTE_LIMIT_MODULE_FRACTION:g} of the normal module ({limit * 1e6:.4g} µm): the loads "
+                         "of this run are outside the validity of the linear mesh model; lower the torques "
+                         "(T1, T2) or check the speed and the load")
 
 
 # ---------------------------------------------------------------------------- analysis
@@ -229,18 +320,22 @@ def summary(res: SimulationResult) -> dict:
 def write_results(res: SimulationResult, out_dir, plots: bool = True) -> dict:
     """Write timeseries.npz (no pickle), timeseries.csv, summary.json and (optionally)
     orbits.png, spectra.png, timeseries.png into ``out_dir``. Returns the summary."""
+    from .report import atomic_path, write_text_atomic
+
     os.makedirs(out_dir, exist_ok=True)
     s = res.series
     names = list(SERIES_UNITS)
-    np.savez(os.path.join(out_dir, "timeseries.npz"), **{k: np.asarray(s[k], dtype=float) for k in names},
-             units=np.array(json.dumps(dict(SERIES_UNITS))))
+    summ = summary(res)
+    # every file through a temporary beside it (os.replace): none is ever left half-written
+    with atomic_path(os.path.join(out_dir, "timeseries.npz")) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, **{k: np.asarray(s[k], dtype=float) for k in names},
+                 units=np.array(json.dumps(dict(SERIES_UNITS))))
     data = np.column_stack([s[k] for k in names])
     header = ",".join(f"{k} [{SERIES_UNITS[k]}]" for k in names)
-    np.savetxt(os.path.join(out_dir, "timeseries.csv"), data, delimiter=",", header=header, comments="",
-               fmt="%.10g")
-    summ = summary(res)
-    with open(os.path.join(out_dir, "summary.json"), "w") as fh:
-        json.dump(summ, fh, indent=2, sort_keys=True, default=lambda o: None)
+    with atomic_path(os.path.join(out_dir, "timeseries.csv")) as tmp:
+        np.savetxt(tmp, data, delimiter=",", header=header, comments="", fmt="%.10g")
+    write_text_atomic(os.path.join(out_dir, "summary.json"),
+                      json.dumps(summ, indent=2, sort_keys=True, default=lambda o: None))
     if plots:
         plot_orbits(res, os.path.join(out_dir, "orbits.png"))
         plot_spectra(res, os.path.join(out_dir, "spectra.png"))
@@ -255,48 +350,64 @@ def _pyplot():
     return plt
 
 
+def _save(fig, path, dpi) -> None:
+    from .report import atomic_path
+
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
+
+
 def plot_orbits(res: SimulationResult, path) -> None:
-    """The paper's figure: y-z vibration trajectories of pinion and gear centres (steady state), in um."""
+    """The paper's figure: y-z vibration trajectories of pinion and gear centres (steady state), in µm."""
     plt = _pyplot()
     s, m = res.series, res.steady
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, g, name in zip(axes, ("1", "2"), ("pinion", "gear")):
         ax.plot(s["y" + g][m] * 1e6, s["z" + g][m] * 1e6, lw=0.6)
-        ax.set_xlabel(f"y{g} [um] (line of action)")
-        ax.set_ylabel(f"z{g} [um] (axial)")
-        ax.set_title(f"{name} centre orbit, mu = {res.model.params.mu:g}")
+        ax.set_xlabel(f"y{g} [µm] (line of action)")
+        ax.set_ylabel(f"z{g} [µm] (axial)")
+        ax.set_title(f"{name} centre orbit, μ = {res.model.params.mu:g}")
         ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save(fig, path, 120)
     plt.close(fig)
 
 
 def plot_spectra(res: SimulationResult, path, n_harmonics: int = 16) -> None:
-    """Amplitude spectra of y1, z1, y2, z2 and the DTE with the mesh harmonics marked."""
+    """Amplitude spectra of y1, z1, y2, z2 (nm), the DTE (µm) and the mesh force (N), with
+    the mesh harmonics and the natural frequencies marked."""
     plt = _pyplot()
     s, m = res.series, res.steady
     dt = float(s["t"][1] - s["t"][0])
-    fig, axes = plt.subplots(2, 1, figsize=(10, 7), sharex=True)
-    for name in ("y1", "z1", "y2", "z2"):
+    fig, axes = plt.subplots(3, 1, figsize=(10, 9.5), sharex=True)
+    # y1/y2 and z1/z2 nearly coincide (the mesh force acts on both gears): distinct styles
+    # (pinion: thick and light, gear: thin and dashed on top of it)
+    styles = {"y1": dict(color="C0", ls="-", lw=2.2, alpha=0.45), "y2": dict(color="C0", ls="--", lw=0.9),
+              "z1": dict(color="C3", ls="-", lw=2.2, alpha=0.45), "z2": dict(color="C3", ls=":", lw=1.1)}
+    for name in ("y1", "y2", "z1", "z2"):
         f, a = amplitude_spectrum(s[name][m], dt)
-        axes[0].semilogy(f, np.maximum(a * 1e6, 1e-9), lw=0.8, label=name)
+        axes[0].semilogy(f, np.maximum(a * 1e9, 1e-6), label=name, **styles[name])
     f, a = amplitude_spectrum(s["dte"][m], dt)
     axes[1].semilogy(f, np.maximum(a * 1e6, 1e-9), lw=0.8, color="k", label="DTE")
+    f, a = amplitude_spectrum(s["F_mesh"][m], dt)
+    axes[2].semilogy(f, np.maximum(a, 1e-6), lw=0.8, color="C4", label="mesh force F_mesh")
     fm = res.mesh_frequency
-    for ax in axes:
+    for ax, unit in zip(axes, ("displacement amplitude [nm]", "DTE amplitude [µm]", "force amplitude [N]")):
         for k in range(1, n_harmonics + 1):
             if k * fm < f[-1]:
                 ax.axvline(k * fm, color="r", lw=0.5, alpha=0.4)
         for fn in dy.natural_frequencies(res.model)[1:]:
             ax.axvline(fn, color="g", lw=0.6, ls="--", alpha=0.5)
-        ax.set_ylabel("amplitude [um]")
+        ax.set_ylabel(unit)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right")
-    axes[0].set_title(f"spectra (red: mesh harmonics k x {fm:.1f} Hz; green dashed: natural frequencies)")
-    axes[1].set_xlabel("frequency [Hz]")
-    axes[1].set_xlim(0, min(f[-1], (n_harmonics + 0.5) * fm))
+    axes[0].set_title(f"Amplitude spectra, μ = {res.model.params.mu:g} (red: mesh harmonics k × {fm:.1f} Hz; "
+                      "green dashed: natural frequencies)")
+    axes[-1].set_xlabel("frequency [Hz]")
+    f_top = float(np.max(dy.natural_frequencies(res.model)))
+    axes[-1].set_xlim(0, min(f[-1], max((n_harmonics + 0.5) * fm, 1.1 * f_top)))
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save(fig, path, 120)
     plt.close(fig)
 
 
@@ -307,14 +418,14 @@ def plot_timeseries(res: SimulationResult, path, n_cycles: int = 4) -> None:
     sel = s["t"] >= s["t"][-1] - n_cycles / res.mesh_frequency
     t = s["t"][sel] * 1e3
     fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True)
-    for ax, (name, scale, unit) in zip(axes, (("dte", 1e6, "um"), ("F_mesh", 1e-3, "kN"),
-                                              ("k_mesh", 1e-6, "N/um"), ("friction_force", 1.0, "N"))):
+    for ax, (name, scale, unit) in zip(axes, (("dte", 1e6, "µm"), ("F_mesh", 1e-3, "kN"),
+                                              ("k_mesh", 1e-6, "N/µm"), ("friction_force", 1.0, "N"))):
         ax.plot(t, s[name][sel] * scale, lw=0.8)
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("t [ms]")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    _save(fig, path, 120)
     plt.close(fig)
 
 
@@ -327,22 +438,32 @@ def add_simulate_command(subparsers):
         description="Simulate the helical pair (6-DOF bending-torsion-axial dynamics with friction) "
                     "from its static equilibrium; writes timeseries.npz/.csv, orbits.png, spectra.png, "
                     "timeseries.png and summary.json into --out.")
-    p.add_argument("--duration", type=number("duration", 0.0, unit="s"), required=True, help="simulated time [s] (required)")
+    p.add_argument("--duration", type=number("duration", 0.0, unit="s"), required=True,
+                   help=f"simulated time [s] (required); at most {MAX_OUTPUT_SAMPLES:.0e} output steps (--dt-out) "
+                        f"and {MAX_INTERNAL_STEPS:.0e} internal steps (about a minute): 50 s at the defaults of the "
+                        "paper case")
     p.add_argument("--mu", type=number("mu", 0.0, 0.5, lo_open=False), default=d.mu, help=f"friction coefficient [-] (default {d.mu})")
     p.add_argument("--speed", type=number("speed", 0.0, unit="rad/s"), default=None,
                    help=f"pinion speed [rad/s] (default {d.omega1:g} = P/T1 of the paper)")
-    p.add_argument("--torque", type=number("torque", 0.0, unit="N m"), default=d.T1, help=f"input torque T1 [N m] (default {d.T1:g})")
+    p.add_argument("--torque", type=number("torque", 0.0, unit="N m"), default=d.T1,
+                   help=f"input torque T1 [N m] (default {d.T1:g}), at most the gear set's validity limit "
+                        "(nominal Hertz pressure at the pitch point <= 0.02 E*: 15.7 kN m for the paper's set)")
     p.add_argument("--load", choices=("speed", "torque"), default="speed",
                    help="load: speed-regulating (holds --speed) or prescribed torque (default speed)")
     p.add_argument("--load-torque", type=number("load-torque", 0.0, unit="N m"), default=None,
-                   help="load torque T2 [N m] (default: quasi-static value for T1 incl. friction loss)")
+                   help="load torque T2 [N m] (default: quasi-static value for T1 incl. friction loss), at most "
+                        "the gear set's torque limit times r_b2/r_b1 (51.7 kN m for the paper's set); a run whose "
+                        "dynamic transmission error exceeds 0.1 of the normal module is refused")
     p.add_argument("--c-mesh", type=number("c-mesh", 0.0, unit="N s/m", lo_open=False), default=d.c_mesh, help=f"mesh damping [N s/m] (default {d.c_mesh:g})")
     p.add_argument("--dt-out", type=number("dt-out", 0.0, unit="s"), default=None,
-                   help="output interval [s] (default 1/32 of a mesh period)")
+                   help="output interval [s] (default: T_mesh/N, N the smallest power of two >= 32 with at least "
+                        "4 samples per period of the highest natural frequency: T_mesh/128 = 50 µs for the paper "
+                        f"case); at most {MAX_OUTPUT_SAMPLES:.0e} output steps over --duration")
     p.add_argument("--settle", type=number("settle", 0.0, unit="s", lo_open=False), default=None,
                    help="start of the steady-state window [s] (default 20 mesh cycles)")
     p.add_argument("--max-step", type=number("max-step", 0.0, unit="s"), default=None,
-                   help="cap of the internal integration step [s] (default: none, automatic)")
+                   help="cap of the internal integration step [s] (default: none, automatic); at most "
+                        f"{MAX_INTERNAL_STEPS:.0e} internal steps over --duration")
     p.add_argument("--table", default=None,
                    help="mesh table .npz to use (default: build the paper gear set's table at --torque)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots (default: plots written)")
@@ -358,6 +479,13 @@ def run_simulate_command(args) -> int:
         from .mesh_table import load_table, mesh_stiffness_table
         if args.table:
             table = load_table(args.table)
+            gear = _gear_of(table)
+            if gear is None or not gear.is_paper_set():
+                g = "gear parameters not recorded" if gear is None else (
+                    f"z1={gear.z1}, z2={gear.z2}, m_n={gear.normal_module * 1e3:g} mm, "
+                    f"β={math.degrees(gear.helix_angle):.4g}°")
+                print(f"note: --table {args.table} is another gear set than the paper's ({g}): its mesh and blank "
+                      "inertias are used; masses, bearings and the --speed default stay the paper's")
         else:
             table = mesh_stiffness_table(torque=args.torque)
         base = dy.DynamicParameters(mu=args.mu, c_mesh=args.c_mesh, T1=args.torque,
@@ -369,8 +497,8 @@ def run_simulate_command(args) -> int:
         sys.stderr.write(f"{prog}: error: {' '.join(str(exc).split())}\n")
         return 2
     d = summ["displacements"]
-    print(f"wrote {args.out}: y1 rms {d['y1']['rms_fluctuation'] * 1e6:.4f} um, z1 rms "
-          f"{d['z1']['rms_fluctuation'] * 1e6:.4f} um, DTE p-p {d['dte']['peak_to_peak'] * 1e6:.4f} um, "
+    print(f"wrote {args.out}: y1 rms {d['y1']['rms_fluctuation'] * 1e9:.2f} nm, z1 rms "
+          f"{d['z1']['rms_fluctuation'] * 1e9:.2f} nm, DTE p-p {d['dte']['peak_to_peak'] * 1e6:.4f} µm, "
           f"dominant {summ['dominant_frequency_Hz']:.1f} Hz, real-time factor {summ['real_time_factor']:.2f}")
     return 0
 

@@ -93,7 +93,7 @@ def test_to_from_dict_round_trip():
     (dict(normal_module=-1e-3), r"normal_module"),
     (dict(face_width=0.0), r"face_width=0\.0 m is outside"),
     (dict(youngs_modulus=-2e11), r"youngs_modulus"),
-    (dict(poisson_ratio=0.5), r"poisson_ratio=0\.5 is outside the allowed range \(0\.0, 0\.5\)"),
+    (dict(poisson_ratio=0.5), r"poisson_ratio=0\.5 is outside the allowed range \(0, 0\.5\)"),
     (dict(poisson_ratio=0.0), r"poisson_ratio"),
     (dict(normal_pressure_angle=math.radians(40)), r"normal_pressure_angle"),
     (dict(helix_angle=math.radians(50)), r"helix_angle"),
@@ -108,7 +108,41 @@ def test_to_from_dict_round_trip():
     (dict(x2=float("nan")), r"x2=nan must be finite"),
     (dict(bore_diameter1=0.2), r"bore_diameter1=0\.2 m is outside the allowed range"),
     (dict(z1="31"), r"z1='31' must be a real number"),
+    # physical ranges (issue 11): a module of 1 nm, the stiffness of nothing, a 10**400-tooth pinion
+    (dict(normal_module=1e-9), r"normal_module=1e-09 m is outside the allowed range \[5e-05, 0\.1\] m"),
+    (dict(youngs_modulus=1e-300), r"youngs_modulus=1e-300 Pa is outside the allowed range \[5e\+08, 1e\+12\] Pa"),
+    (dict(density=1e-3), r"density=0\.001 kg/m\^3 is outside the allowed range \[500, 25000\]"),
+    (dict(z1=10 ** 400), r"z1=1000000.*\.\.\. must be finite"),
+    (dict(normal_module="0.003"), r"normal_module='0\.003' must be a real number"),
+    (dict(face_width=True), r"face_width=True must be a real number"),
+    (dict(x1=[[[0.1]]] * 100), r"x1=\[\[\[0\.1\]\].{40,60} must be a real number$"),
 ])
 def test_bad_input_names_parameter_value_and_range(kwargs, match):
     with pytest.raises(ValueError, match=match):
         GearPair(**kwargs)
+
+
+def test_torque_limit_is_the_hertz_validity_limit():
+    """GearPair.max_torque: the nominal Hertz pressure at the pitch point reaches 0.02 E*."""
+    from gearmodel.geometry import HERTZ_PRESSURE_LIMIT
+    g = PAPER
+    t = g.max_torque
+    assert t == pytest.approx(15724.5, rel=1e-4)
+    # p0 = sqrt(q E* / (pi R)) at max_torque equals the limit
+    cb = math.cos(g.base_helix_angle)
+    r1, r2 = g.rho_pitch / cb, (g.path_length - g.rho_pitch) / cb
+    e_star = g.youngs_modulus / (2 * (1 - g.poisson_ratio ** 2))
+    q = t / (g.base_radius1 * cb) / (g.transverse_contact_ratio * g.face_width / cb)
+    p0 = math.sqrt(q * e_star / (math.pi * r1 * r2 / (r1 + r2)))
+    assert p0 == pytest.approx(HERTZ_PRESSURE_LIMIT * e_star, rel=1e-12)
+    assert g.check_torque(1000) == 1000.0
+    for bad in (0.0, -1.0, 1e300, t * 1.001):
+        with pytest.raises(ValueError, match=r"torque=.* N m is outside the allowed range \(0, 1\.572e\+04\] N m"):
+            g.check_torque(bad)
+    # it scales with the material: a polymer gear set of the same geometry carries less
+    assert GearPair(youngs_modulus=3e9, poisson_ratio=0.35).max_torque < t / 50
+
+
+def test_paper_set_is_recognised():
+    assert PAPER.is_paper_set() and GearPair(**PAPER.to_dict()).is_paper_set()
+    assert not GearPair(z1=27, z2=60).is_paper_set() and not PAPER.spur_equivalent().is_paper_set()

@@ -37,3 +37,21 @@ def test_main_job_physics(job):
     g = GearPair()
     f_static = 1000.0 / (g.base_radius1 * math.cos(g.base_helix_angle))
     assert s["signals"]["F_mesh"]["mean"] == pytest.approx(f_static, rel=0.01)
+
+
+def test_main_job_summary_says_why_it_differs_from_the_paper(job, capsys):
+    # issue 11: the first lines compared 3.16 % with the paper's 12 % (spur 3.11 % vs 25 %)
+    # without a word on why; the reason is in comparison.md, the lines point there
+    from gearmodel.cli import _print_report
+    out, s = job
+    assert s["report"]["paper_gear_set"] is True
+    _print_report(s["report"], f"{out}/report")
+    lines = capsys.readouterr().out.splitlines()
+    jump = next(line for line in lines if "jump at the pitch point" in line)
+    spur = next(line for line in lines if "spur version" in line)
+    assert "12 %" in jump and "comparison.md" in jump and "µm" in jump
+    assert "25 %" in spur and "comparison.md" in spur
+    md = (out / "report" / "comparison.md").read_text(encoding="utf-8")
+    assert "12 % would need mu of about" in md and "25 % is a literature value" in md
+    # every output of the job is written atomically: no temporary file is left behind
+    assert not [p.name for p in out.rglob(".*")]

@@ -246,6 +246,52 @@ def test_mesh_options_validation():
         MeshOptions(foundation="fem")
     with pytest.raises(ValueError, match="torque=-5"):
         mesh_stiffness_table(PAPER, MeshOptions(mu_grid=(0.0,)), torque=-5.0)
+    # issue 11: a string where a boolean or number is expected is an error naming the field
+    with pytest.raises(ValueError, match=r"plane_strain='false' must be true or false"):
+        MeshOptions(plane_strain="false")
+    with pytest.raises(ValueError, match=r"mu_grid=\['0', '0.1'\] must be a list of numbers"):
+        MeshOptions(mu_grid=["0", "0.1"])
+    with pytest.raises(ValueError, match=r"mu_grid='0' must be a list"):
+        MeshOptions(mu_grid="0")
+    assert MeshOptions(plane_strain=np.bool_(False)).plane_strain == False  # noqa: E712
+
+
+def test_table_work_is_bounded_before_allocation():
+    """issue 11: 20000 phases x 2000 slices (inside each option's range) raised MemoryError."""
+    from gearmodel.load_sharing import TABLE_MEMORY_LIMIT, check_table_size, table_memory
+    big = MeshOptions(n_phase=20000, n_slices=2000)
+    assert table_memory(PAPER, big) > 50 * TABLE_MEMORY_LIMIT
+    with pytest.raises(ValueError, match=r"about 144 GB .* more than the 2 GB allowed: n_phase=20000 x "
+                                         r"n_slices=2000 .* allowed: n_phase x n_slices <= 5.56e\+05"):
+        check_table_size(PAPER, big)
+    with pytest.raises(ValueError, match=r"--phases=20000 x --slices=2000"):
+        check_table_size(PAPER, big, names={"n_phase": "--phases", "n_slices": "--slices"})
+    with pytest.raises(ValueError, match=r"n_profile=100000 x n_gauss=100000"):
+        check_table_size(PAPER, MeshOptions(n_profile=100000, n_gauss=100000))
+    check_table_size(PAPER, MeshOptions())                        # the default: 0.03 GB
+    check_table_size(PAPER, MeshOptions(n_phase=1024, n_slices=256))  # the resolution study's finest
+    # the library's stages refuse too, before their arrays exist (mesh_stiffness_table)
+    many_mu = MeshOptions(mu_grid=tuple(np.linspace(0.0, 0.5, 1000)))  # a small grid, a large load sharing
+    for opts in (big, many_mu, MeshOptions(n_slices=100000)):
+        with pytest.raises(ValueError, match="GB allowed"):
+            mesh_stiffness_table(PAPER, opts)
+    with pytest.raises(ValueError, match="GB allowed"):
+        path_compliance(PAPER, MeshOptions(n_profile=100000, n_gauss=100000))
+
+
+def test_torque_beyond_the_validity_limit_is_refused():
+    """issue 11: --torque 1e300 built a table; the limit is GearPair.max_torque (Hertz)."""
+    limit = PAPER.max_torque
+    for t in (1e300, 1.01 * limit):
+        with pytest.raises(ValueError, match=r"torque=.* N m is outside the allowed range \(0, 1.572e\+04\] N m"):
+            mesh_stiffness_table(PAPER, MeshOptions(n_phase=16, n_slices=8, mu_grid=(0.0,)), torque=t)
+        with pytest.raises(ValueError, match="outside the allowed range"):
+            deformation_along_path(PAPER, 0.05, t)
+    with pytest.raises(ValueError, match=r"load=1e\+12 N/m is outside the allowed range"):
+        deformation_along_path(PAPER, 0.05, load=1e12)
+    # at the limit the table builds, and its deflection stays a few per cent of the module
+    tab = mesh_stiffness_table(PAPER, MeshOptions(n_phase=16, n_slices=8, mu_grid=(0.0,)), torque=limit)
+    assert 0.01 < tab.ste.max() / PAPER.normal_module < 0.1
 
 
 def test_iso14179_mean_coefficient_paper_case():
