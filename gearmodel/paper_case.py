@@ -41,6 +41,17 @@ def _progress_callback(duration: float):
     return step_finished, bar
 
 
+def operating_point(fmu, mu: float) -> dict:
+    """Start values for a steady run at friction coefficient ``mu``: mu, and the load torque
+    T2 that balances the FMU's T1 at that mu (the FMU's own T2 start value is the one for its
+    built-in mu; :func:`gearmodel.dynamics.mean_load_torque`)."""
+    from .drivetrain import gear_info
+    from .dynamics import mean_load_torque
+
+    info = gear_info(fmu, {"mu": mu})
+    return {"mu": mu, "T2": mean_load_torque(info.model, info.start["T1"])}
+
+
 def _backend_of(fmu) -> str:
     import zipfile
 
@@ -59,7 +70,7 @@ def compare_backends(native_res, out_dir: str, duration: float, step: float, mu:
 
     fmu = build_fmu(out_dir=os.path.join(out_dir, "fmu_pythonfmu"), backend="pythonfmu")
     t0 = time.perf_counter()
-    res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values={"mu": mu},
+    res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values=operating_point(fmu, mu),
                        output=list(OUTPUTS))
     wall = time.perf_counter() - t0
     dev = {k: float(np.max(np.abs(native_res[k] - res[k])) / max(float(np.ptp(res[k])), 1e-300)) for k in OUTPUTS}
@@ -192,7 +203,7 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
     backend = _backend_of(fmu)
     callback, bar = _progress_callback(duration)
     t0 = time.perf_counter()
-    res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values={"mu": mu},
+    res = simulate_fmu(str(fmu), stop_time=duration, output_interval=step, start_values=operating_point(fmu, mu),
                        output=list(OUTPUTS), step_finished=callback)
     wall = time.perf_counter() - t0
     if bar is not None:
