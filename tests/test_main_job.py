@@ -61,8 +61,8 @@ def test_main_job_summary_says_why_it_differs_from_the_paper(job, capsys):
 def test_main_job_at_mu_0_runs_at_its_operating_point(tmp_path):
     """The FMU's T2 start value balances T1 at the FMU's built-in mu (0.05); the main job at
     another mu passes the load torque for that mu, so the pair neither speeds up nor slows
-    down: the mean pinion speed is the nominal 31.56 rad/s to 0.1 % (an unbalanced
-    0.5 % torque surplus would accelerate it by ~4 rad/s within the run)."""
+    down: the mean pinion speed is the nominal 31.56 rad/s to 0.1 % (with the load torque
+    for mu = 0.05 the pinion reached 35.4 rad/s within 0.2 s)."""
     from gearmodel.paper_case import run_paper_case
     s = run_paper_case(str(tmp_path), mu=0.0, duration=0.1, step=1e-4)
     assert abs(s["omega1_mean_rad_per_s"] - 31.56) <= 1e-3 * 31.56
