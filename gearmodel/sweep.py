@@ -22,27 +22,48 @@ Steady state: the point first runs for ``settle_factor`` times the slowest modal
 1/(zeta omega_n) of the pair's linearised model (``dynamics.natural_frequencies`` and
 ``modal_damping_ratios``; paper case: 14.7 ms of the mesh mode), then in windows of
 ``window_cycles`` mesh cycles until the RMS DTE and the peak mesh force change by less than
-``tolerance`` (relative) between two consecutive windows, or ``max_time`` is reached
-(``converged`` = 0). The communication step is a whole fraction of the mesh period with at
-least ``samples_per_mesh`` samples per mesh cycle and ``samples_per_mode`` per period of
-the highest natural frequency.
+``tolerance`` (relative) between two consecutive windows, or until the next window would
+end after ``max_time``: a cap on the simulated time of the point (settling included), which
+then ends with ``converged`` = 0 (not settled). A point whose settling time plus one window
+exceeds ``max_time`` is refused before anything runs (``ValueError`` naming its speed), and
+so is one whose measuring window would need more than :data:`MAX_WINDOW_BYTES` of memory or
+whose settling and two windows more than :data:`MAX_STEPS` communication steps
+(:func:`plan_point`, :func:`check_points`). The communication step is a whole fraction of
+the mesh period with at least ``samples_per_mesh`` samples per mesh cycle and
+``samples_per_mode`` per period of the highest natural frequency.
 
 :func:`sweep` runs the points serially or on Dask (a ``LocalCluster`` of single-threaded
 worker processes by default, or an existing scheduler) and appends every finished point
-to the CSV as it completes (flushed), so an interrupted sweep keeps them. The results do
-not depend on where a point ran: :func:`run_point` is deterministic.
+to the CSV as it completes (one ``write`` of a whole line, fsynced), so an interrupted sweep
+keeps them. It never truncates results: an existing CSV is refused unless the call says
+``overwrite=True`` (``--overwrite``) or ``resume=True`` (``--resume``: the points already in
+the CSV are skipped, after checking against the manifest next to it, ``<name>.json``, that it
+is the same sweep: the same FMU, steady-state options and operating points; an unterminated
+last line left by a crash is dropped). The workers run only FMU bytes whose SHA-256 equals
+the one the scheduler computed, written into a private directory of their own
+(``tempfile.mkdtemp``, mode 0o700) that is removed after the point. In a serial sweep
+SIGINT is deferred while the FMU runs (a ``KeyboardInterrupt`` raised inside a pythonfmu
+slave's Python code becomes ``fmi2Fatal``): it is checked between communication steps.
+The results do not depend on where a point ran: :func:`run_point` is deterministic.
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import hashlib
+import json
 import logging
 import math
 import os
+import shutil
+import signal
+import stat
 import sys
 import tempfile
-from dataclasses import dataclass
+import threading
+import time
+import zipfile
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +80,14 @@ COLUMNS = (
 )
 BEARING = ("y1", "z1", "y2", "z2")
 RECORD = ("dte", "F_mesh", "omega1") + BEARING + tuple(f"{q}_dot" for q in BEARING)
+#: A point whose measuring window (the recorded outputs of ``window_cycles`` mesh cycles) needs
+#: more memory than this [bytes] is refused before it runs.
+MAX_WINDOW_BYTES = 1 << 30
+#: A point whose settling time and two measuring windows (the least that can show a steady
+#: state) need more communication steps than this is refused before it runs.
+MAX_STEPS = 10 ** 9
+#: Seconds between two progress lines on stderr when it is not a terminal.
+PROGRESS_INTERVAL = 5.0
 
 
 def _check(obj, name, lo, hi, unit="", integer=False, lo_open=True):
@@ -140,9 +169,72 @@ def _window_metrics(rec: np.ndarray, a: int, b: int, h: float, k_b: float, c_b: 
     return out
 
 
+@dataclass(frozen=True)
+class PointPlan:
+    """The communication steps of one point: mesh period [s], step h [s], steps per mesh
+    cycle, settling steps, steps per window and the cap (``max_time`` / h) on all steps."""
+
+    t_mesh: float
+    h: float
+    n_mesh: int
+    n_settle: int
+    n_win: int
+    n_cap: int
+
+
+def plan_point(pm, point: OperatingPoint, options: SteadyStateOptions) -> PointPlan:
+    """The steps of ``point`` on the prepared model ``pm``; ``ValueError`` (naming the speed
+    and the option to change) when its settling time plus one window exceeds ``max_time``,
+    its window's record exceeds :data:`MAX_WINDOW_BYTES` or settling plus two windows exceed
+    :data:`MAX_STEPS` steps. Only integer arithmetic on the step counts: nothing is allocated."""
+    t_mesh = pm.pitch / point.speed
+    n_mesh = max(options.samples_per_mesh, math.ceil(t_mesh * options.samples_per_mode * pm.f_max))
+    h = t_mesh / n_mesh
+    settle_cycles = math.ceil(options.settle_factor * slowest_decay_time(pm) / t_mesh)
+    n_settle = settle_cycles * n_mesh
+    n_win = options.window_cycles * n_mesh
+    n_cap = int(options.max_time / h * (1.0 + 1e-12))  # floor, robust to the round-off of t_mesh / n_mesh
+    where = f"speed {point.speed:g} rad/s (mesh period {t_mesh:.4g} s)"
+    if n_settle + n_win > n_cap:
+        raise ValueError(f"{where}: the settling time {n_settle * h:.4g} s plus one measuring window of "
+                         f"{options.window_cycles} mesh cycles ({n_win * h:.4g} s) exceeds max_time (--max-time) "
+                         f"{options.max_time:g} s: raise --max-time, lower --settle-factor or --window-cycles, "
+                         f"or leave out this speed")
+    nbytes = n_win * len(RECORD) * 8
+    if nbytes > MAX_WINDOW_BYTES:
+        raise ValueError(f"{where}: a measuring window of {options.window_cycles} mesh cycles is {n_win:.3g} steps "
+                         f"of {h:.3g} s, {nbytes / 2 ** 30:.3g} GiB of recorded outputs (at most "
+                         f"{MAX_WINDOW_BYTES / 2 ** 30:g} GiB): lower window_cycles (--window-cycles) or leave out "
+                         f"this speed")
+    if n_settle + 2 * n_win > MAX_STEPS:
+        raise ValueError(f"{where}: settling plus two measuring windows of {options.window_cycles} mesh cycles are "
+                         f"{n_settle + 2 * n_win:.3g} communication steps of {h:.3g} s (at most {MAX_STEPS:.0e}): "
+                         f"lower settle_factor (--settle-factor) or window_cycles (--window-cycles)")
+    return PointPlan(t_mesh, h, n_mesh, n_settle, n_win, n_cap)
+
+
+def check_points(fmu, points, options: SteadyStateOptions) -> None:
+    """Refuse (``ValueError``) before any work starts if a point's mu is outside the FMU's
+    table or :func:`plan_point` refuses a point."""
+    from gearmodel.drivetrain import gear_info
+
+    models = {}
+    for p in points:
+        if p.mu not in models:
+            try:
+                models[p.mu] = gear_info(fmu, {"mu": p.mu}).model
+            except KeyError as exc:  # a member of the archive
+                raise ValueError(f"{fmu}: not a complete HelicalGearPair FMU ({exc} is missing)") from None
+        plan_point(models[p.mu], p, options)
+
+
 def run_point(fmu, point: OperatingPoint, options: SteadyStateOptions = SteadyStateOptions(),
-              index: int = 0) -> dict:
-    """Run the gear FMU ``fmu`` (path) at ``point`` to a steady state; one CSV row (dict)."""
+              index: int = 0, interrupted=None) -> dict:
+    """Run the gear FMU ``fmu`` (path) at ``point`` to a steady state; one CSV row (dict).
+
+    ``interrupted``: a callable checked after every communication step; when it returns
+    true the FMU instance is terminated and freed and ``KeyboardInterrupt`` is raised (see
+    :func:`sweep`: SIGINT deferred out of the FMU calls)."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -152,13 +244,9 @@ def run_point(fmu, point: OperatingPoint, options: SteadyStateOptions = SteadySt
     gear = gear_info(fmu, {"mu": point.mu, "omega1_start": point.speed})
     pm = gear.model
     t2 = dynamics.mean_load_torque(pm, point.torque)
-    t_mesh = pm.pitch / point.speed
-    n_mesh = max(options.samples_per_mesh, math.ceil(t_mesh * options.samples_per_mode * pm.f_max))
-    h = t_mesh / n_mesh
-    settle_cycles = math.ceil(options.settle_factor * slowest_decay_time(pm) / t_mesh)
-    n_settle = settle_cycles * n_mesh
-    n_win = options.window_cycles * n_mesh
-    n_max = max(int(options.max_time / h), n_settle + 2 * n_win + 4)
+    plan = plan_point(pm, point, options)
+    t_mesh, h, n_settle, n_win = plan.t_mesh, plan.h, plan.n_settle, plan.n_win
+    stop = interrupted if interrupted is not None else (lambda: False)
     f_static = static_mesh_force(pm, point.torque)
     start = {"mu": point.mu, "omega1_start": point.speed, "max_internal_step": float(pm.h_max),
              "T1": point.torque, "T2": t2}
@@ -176,31 +264,26 @@ def run_point(fmu, point: OperatingPoint, options: SteadyStateOptions = SteadySt
             slave.enterInitializationMode()
             slave.exitInitializationMode()
             refs = [vr[k] for k in RECORD]
-            rec = np.empty((n_max + 1, len(RECORD)))
             for k in range(n_settle):
                 slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
+                if stop():
+                    raise KeyboardInterrupt
             k = n_settle
-            pos = 0
-            rec[pos] = slave.getReal(refs)
+            rec = np.empty((n_win, len(RECORD)))  # one window: the outputs after each of its steps
             previous, metrics, windows, converged = None, None, 0, False
-            while True:
-                # window samples rec[2 + w n_win : 2 + (w+1) n_win], plus 2 on each side
-                need = 2 + (windows + 1) * n_win + 2
-                while pos + 1 < need:
+            while k + n_win <= plan.n_cap:  # max_time caps the point: a window that would end later is not run
+                for j in range(n_win):
                     slave.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
                     k += 1
-                    pos += 1
-                    rec[pos] = slave.getReal(refs)
-                a = 2 + windows * n_win
-                metrics = _window_metrics(rec, a, a + n_win, h, pm.params.k_bearing, pm.params.c_bearing,
-                                          f_static)
+                    rec[j] = slave.getReal(refs)
+                    if stop():
+                        raise KeyboardInterrupt
+                metrics = _window_metrics(rec, 0, n_win, h, pm.params.k_bearing, pm.params.c_bearing, f_static)
                 windows += 1
                 if previous is not None and all(
                         abs(metrics[m] - previous[m]) <= options.tolerance * abs(metrics[m])
                         for m in ("rms_dte_m", "F_peak_N")):
                     converged = True
-                    break
-                if pos + 1 + n_win > n_max:
                     break
                 previous = metrics
         finally:
@@ -229,23 +312,46 @@ def _format(value) -> str:
     return str(value) if isinstance(value, int) else repr(float(value))
 
 
-class CsvAppender:
-    """Writes the header, then one row per finished point, flushed at once."""
+def _line(row: dict) -> str:
+    return ",".join(_format(row[c]) for c in COLUMNS) + "\n"
 
-    def __init__(self, path):
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    """``path`` holds ``data`` or, after a crash, its previous content: never a mix."""
+    part = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        with open(part, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(part, path)
+    finally:
+        if part.exists():
+            part.unlink()
+
+
+class CsvAppender:
+    """The header and ``rows`` (the points kept from an earlier run), written atomically
+    (a new file replaces the old one), then one row per finished point, appended with one
+    ``write`` of the whole line (``O_APPEND``) and fsynced at once: a crash can leave at most
+    an unterminated last line, which :func:`read_kept_rows` drops."""
+
+    def __init__(self, path, rows=()):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._fh = open(self.path, "w", newline="", encoding="utf-8")
-        self._fh.write(",".join(COLUMNS) + "\n")
-        self._fh.flush()
+        _atomic_write(self.path, (",".join(COLUMNS) + "\n" + "".join(_line(r) for r in rows)).encode("utf-8"))
+        self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def write(self, row: dict) -> None:
-        self._fh.write(",".join(_format(row[c]) for c in COLUMNS) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+        data = _line(row).encode("utf-8")
+        while data:
+            data = data[os.write(self._fd, data):]
+        os.fsync(self._fd)
 
     def close(self) -> None:
-        self._fh.close()
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
 
 
 def read_csv(path) -> list:
@@ -256,49 +362,213 @@ def read_csv(path) -> list:
     return [{k: (int(v) if k in ints else float(v)) for k, v in r.items()} for r in rows]
 
 
+def read_kept_rows(path) -> tuple:
+    """(rows, dropped) of a sweep CSV written by :class:`CsvAppender`: the complete rows,
+    and 1 if an unterminated last line (a crash while it was written) was dropped, else 0.
+    ``ValueError`` if the header is not :data:`COLUMNS` or a complete line is damaged."""
+    path = Path(path)
+    lines = path.read_bytes().decode("utf-8", errors="replace").split("\n")
+    partial = lines.pop()  # "" when the file ends with a newline
+    if not lines or lines[0] != ",".join(COLUMNS):
+        raise ValueError(f"{path}: not a gearmodel sweep CSV (its header is not the {len(COLUMNS)} sweep columns)")
+    ints = ("index", "windows", "converged")
+    rows = []
+    for n, line in enumerate(lines[1:], start=2):
+        fields = line.split(",")
+        try:
+            if len(fields) != len(COLUMNS):
+                raise ValueError
+            rows.append({c: (int(v) if c in ints else float(v)) for c, v in zip(COLUMNS, fields)})
+        except ValueError:
+            raise ValueError(f"{path}: line {n} is damaged ({len(fields)} fields, expected {len(COLUMNS)} numbers)") \
+                from None
+    return rows, int(bool(partial))
+
+
+def manifest_path(out_csv) -> Path:
+    """The manifest next to a sweep CSV: ``sweep.csv`` -> ``sweep.json``."""
+    out_csv = Path(out_csv)
+    return out_csv.with_suffix(".json") if out_csv.suffix != ".json" else out_csv.with_suffix(".sweep.json")
+
+
+def _manifest(fmu_sha256: str, guid: str, points, options: SteadyStateOptions) -> dict:
+    """What a sweep is: the FMU (SHA-256 of the file; GUID, which gearmodel derives from the
+    hash of the build's inputs: table, code, start values), the options, the points."""
+    return json.loads(json.dumps({
+        "format": "gearmodel sweep 1", "columns": list(COLUMNS),
+        "fmu": {"sha256": fmu_sha256, "guid": guid}, "options": asdict(options),
+        "points": [[p.speed, p.torque, p.mu] for p in points]}))
+
+
+def _resume_rows(out_csv: Path, manifest: dict, points) -> list:
+    """The rows of ``out_csv`` (an earlier run of the same sweep) to keep; ``ValueError`` if it
+    is not the same sweep."""
+    mpath = manifest_path(out_csv)
+    how = "start it anew with --overwrite (overwrite=True) or use another --out"
+    try:
+        old = json.loads(mpath.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"cannot resume {out_csv}: its manifest {mpath} is missing, so it cannot be checked to be "
+                         f"the same sweep; {how}") from None
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"cannot resume {out_csv}: its manifest {mpath} is unreadable ({exc}); {how}") from None
+    if not isinstance(old, dict):
+        old = {}
+    differ = []
+    if old.get("format") != manifest["format"] or old.get("columns") != manifest["columns"]:
+        differ.append("the file format")
+    if (old.get("fmu") or {}).get("guid") != manifest["fmu"]["guid"]:
+        differ.append(f"the FMU (GUID {(old.get('fmu') or {}).get('guid')} there, {manifest['fmu']['guid']} now)")
+    if old.get("options") != manifest["options"]:
+        changed = sorted(k for k in manifest["options"] if (old.get("options") or {}).get(k) != manifest["options"][k])
+        differ.append(f"the steady-state options ({', '.join(changed) or 'their set'})")
+    if old.get("points") != manifest["points"]:
+        differ.append("the operating points (speeds, torques, mu)")
+    if differ:
+        raise ValueError(f"cannot resume {out_csv}: it is another sweep ({'; '.join(differ)} differ from {mpath}); "
+                         f"{how}")
+    rows, _ = read_kept_rows(out_csv)
+    seen = set()
+    for r in rows:
+        i = r["index"]
+        if not (0 <= i < len(points)) or i in seen or \
+                (r["speed_rad_s"], r["torque_N_m"], r["mu"]) != (points[i].speed, points[i].torque, points[i].mu):
+            raise ValueError(f"cannot resume {out_csv}: its row of index {i} is not point {i} of this sweep or "
+                             f"appears twice; {how}")
+        seen.add(i)
+    return rows
+
+
 # ---------------------------------------------------------------------------- running
-def _worker_fmu(data: bytes, digest: str) -> str:
-    """The FMU ``data`` as a file in this machine's temporary directory (cached by hash)."""
-    folder = Path(tempfile.gettempdir()) / "gearmodel-sweep-fmus"
-    folder.mkdir(parents=True, exist_ok=True)
+def _sha256_file(path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _worker_fmu(data: bytes, digest: str, folder) -> str:
+    """The FMU ``data`` as ``<folder>/<digest>.fmu``, checked before it is returned: ``data``
+    and the file's bytes must have the full SHA-256 ``digest`` the scheduler computed, and
+    ``folder`` must be a directory of this user that nobody else can write to or read
+    (:func:`tempfile.mkdtemp` makes it so). A file already under that name is replaced, never
+    reused. ``PermissionError`` / ``ValueError`` otherwise: nothing runs."""
+    if len(digest) != 64 or hashlib.sha256(data).hexdigest() != digest:
+        raise ValueError(f"the FMU bytes this worker received do not have the SHA-256 {digest!r} the scheduler "
+                         f"computed: refused")
+    folder = Path(folder)
+    st = os.lstat(folder)
+    posix = hasattr(os, "getuid")  # elsewhere (Windows) mkdtemp's ACLs are the OS's business
+    if not stat.S_ISDIR(st.st_mode) or (posix and (st.st_uid != os.getuid() or st.st_mode & 0o077)):
+        raise PermissionError(f"{folder} is not a private directory of this user (mode {stat.filemode(st.st_mode)}, "
+                              f"uid {st.st_uid}): the FMU is not written there")
     path = folder / f"{digest}.fmu"
-    if not path.is_file():
-        part = folder / f".{digest}.{os.getpid()}.part"
-        part.write_bytes(data)
-        os.replace(part, path)
+    part = folder / f".{digest}.{os.getpid()}.part"
+    fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o600)
+    with os.fdopen(fd, "wb") as fh:
+        fh.write(data)
+    os.replace(part, path)
+    if _sha256_file(path) != digest:
+        raise ValueError(f"{path} does not have the SHA-256 {digest!r} after it was written: refused")
     return str(path)
 
 
 def _task(data: bytes, digest: str, point: OperatingPoint, options: SteadyStateOptions, index: int) -> dict:
-    return run_point(_worker_fmu(data, digest), point, options, index)
+    """One point on a worker: the FMU in a fresh private directory, removed afterwards."""
+    folder = tempfile.mkdtemp(prefix="gearmodel-sweep-")
+    try:
+        return run_point(_worker_fmu(data, digest, folder), point, options, index)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+class _DeferredInterrupt:
+    """While active (in the main thread), SIGINT only sets a flag; calling the object returns
+    it. A KeyboardInterrupt raised inside a pythonfmu slave's Python code becomes fmi2Fatal
+    (and can crash the host): :func:`run_point` checks the flag between communication steps
+    instead. If SIGINT is ignored or this is not the main thread, nothing changes."""
+
+    def __init__(self):
+        self.flag = False
+        self._old = None
+
+    def _handler(self, signum, frame):
+        self.flag = True
+
+    def __call__(self) -> bool:
+        return self.flag
+
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) not in (signal.SIG_IGN, None):
+            self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+            self._old = None
+        return False
 
 
 def sweep(fmu, points, out_csv, options: SteadyStateOptions = SteadyStateOptions(), scheduler: str | None = None,
-          workers: int = 2, serial: bool = False, progress: bool = True) -> list:
+          workers: int = 2, serial: bool = False, progress: bool = True, resume: bool = False,
+          overwrite: bool = False) -> list:
     """Run ``points`` and append each finished row to ``out_csv``; return the rows sorted by index.
 
-    ``serial``: in this process, one after the other. Otherwise on Dask: the cluster at
-    ``scheduler`` (an address such as ``tcp://127.0.0.1:8786``) or a ``LocalCluster`` of
-    ``workers`` single-threaded processes. The FMU's bytes go to the workers once
-    (``Client.scatter``), so the workers need no shared file system, only gearmodel.
-    On KeyboardInterrupt the CSV keeps the finished rows and the exception propagates.
+    ``serial``: in this process, one after the other (SIGINT deferred out of the FMU calls,
+    :class:`_DeferredInterrupt`). Otherwise on Dask: the cluster at ``scheduler`` (an address
+    such as ``tcp://127.0.0.1:8786``) or a ``LocalCluster`` of ``workers`` single-threaded
+    processes (its scratch space in a private temporary directory, removed afterwards). The
+    FMU's bytes go to the workers once (``Client.scatter``) with their SHA-256, so the workers
+    need no shared file system, only gearmodel. On KeyboardInterrupt the CSV keeps the
+    finished rows and the exception propagates.
+
+    An existing ``out_csv`` is never truncated without ``overwrite=True``; ``resume=True``
+    keeps its rows and runs only the missing points, if its manifest (:func:`manifest_path`)
+    shows the same sweep (same FMU GUID, options and points); else ``ValueError``. Without
+    either flag an existing ``out_csv`` raises ``FileExistsError``. Every point is checked
+    (:func:`check_points`) before the CSV is touched. ``progress``: a bar on a terminal, else
+    a line every :data:`PROGRESS_INTERVAL` seconds on stderr.
     """
+    from fmpy import read_model_description
+
     points = list(points)
+    out_csv = Path(out_csv)
+    if resume and overwrite:
+        raise ValueError("resume and overwrite exclude each other")
+    if out_csv.exists() and not (resume or overwrite):
+        raise FileExistsError(f"{out_csv} exists: resume=True (--resume) runs only its missing points, "
+                              f"overwrite=True (--overwrite) replaces it")
     data = Path(fmu).read_bytes()
-    digest = hashlib.sha256(data).hexdigest()[:24]
-    writer = CsvAppender(out_csv)
-    rows = []
-    bar = _bar(len(points), progress)
+    digest = hashlib.sha256(data).hexdigest()
+    check_points(fmu, points, options)
+    manifest = _manifest(digest, read_model_description(str(fmu)).guid, points, options)
+    kept = _resume_rows(out_csv, manifest, points) if resume and out_csv.exists() else []
+    mpath = manifest_path(out_csv)
+    if not kept:
+        mpath.unlink(missing_ok=True)  # the CSV is replaced first: a crash in between leaves no stale manifest
+    writer = CsvAppender(out_csv, kept)
+    if not kept:
+        _atomic_write(mpath, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
+    done = {r["index"] for r in kept}
+    todo = [(i, p) for i, p in enumerate(points) if i not in done]
+    rows = list(kept)
+    bar = _Progress(len(points), len(kept)) if progress else None
     try:
         if serial:
-            for i, p in enumerate(points):
-                row = run_point(str(fmu), p, options, i)
-                writer.write(row)
-                rows.append(row)
-                if bar is not None:
-                    bar.update(1)
-        else:
-            rows = _dask_sweep(data, digest, points, options, scheduler, workers, writer, bar)
+            with _DeferredInterrupt() as stop:
+                for i, p in todo:
+                    row = run_point(str(fmu), p, options, i, interrupted=stop)
+                    writer.write(row)
+                    rows.append(row)
+                    if bar is not None:
+                        bar.update(1)
+                    if stop():
+                        raise KeyboardInterrupt
+        elif todo:
+            rows += _dask_sweep(data, digest, todo, options, scheduler, workers, writer, bar)
     finally:
         writer.close()
         if bar is not None:
@@ -306,16 +576,25 @@ def sweep(fmu, points, out_csv, options: SteadyStateOptions = SteadyStateOptions
     return sorted(rows, key=lambda r: r["index"])
 
 
-def _dask_sweep(data, digest, points, options, scheduler, workers, writer, bar):
+def _dask_sweep(data, digest, todo, options, scheduler, workers, writer, bar):
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
+    scratch = None
     if scheduler is None:
         # silence_logs: the workers' shutdown chatter (heartbeats to a closing scheduler);
         # task errors still reach the caller through the futures
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.CRITICAL)
-        client = Client(cluster)
+        scratch = tempfile.mkdtemp(prefix="gearmodel-sweep-dask-")
+        try:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None, silence_logs=logging.CRITICAL, local_directory=scratch,
+                                   scheduler_kwargs={"local_directory": scratch})
+            client = Client(cluster)
+        except BaseException:
+            if cluster is not None:
+                cluster.close()
+            shutil.rmtree(scratch, ignore_errors=True)
+            raise
     else:
         client = Client(scheduler, timeout="10s")
     rows = []
@@ -323,7 +602,7 @@ def _dask_sweep(data, digest, points, options, scheduler, workers, writer, bar):
     try:
         blob = client.scatter(data, broadcast=True)
         futures = [client.submit(_task, blob, digest, p, options, i, pure=False, key=f"point-{digest[:8]}-{i}")
-                   for i, p in enumerate(points)]
+                   for i, p in todo]
         for fut in as_completed(futures):
             row = fut.result()
             writer.write(row)
@@ -331,28 +610,69 @@ def _dask_sweep(data, digest, points, options, scheduler, workers, writer, bar):
             if bar is not None:
                 bar.update(1)
     finally:
-        if futures:
-            client.cancel(futures)
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        try:
+            if futures:
+                client.cancel(futures)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+        finally:
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
     return rows
 
 
-def _bar(total, enabled):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is in the plots/test extras
-        return None
-    return tqdm(total=total, desc="sweep", unit="point", disable=None)  # None: off when not a terminal
+class _Progress:
+    """Progress on stderr: a tqdm bar on a terminal; otherwise (a log file, a pipe) one line
+    every :data:`PROGRESS_INTERVAL` seconds, ``gearmodel sweep: progress 3/50 points done,
+    12 s elapsed``, from a background thread (so also while a long point runs)."""
+
+    def __init__(self, total: int, done: int = 0):
+        self.total, self.done, self.t0 = total, done, time.monotonic()
+        self._bar = self._thread = None
+        try:
+            tty = sys.stderr.isatty()
+        except (AttributeError, ValueError):
+            tty = False
+        if tty:
+            try:
+                from tqdm import tqdm
+            except ImportError:  # pragma: no cover - tqdm is in the plots/test extras
+                pass
+            else:
+                self._bar = tqdm(total=total, initial=done, desc="sweep", unit="point")
+                return
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="gearmodel-sweep-progress", daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.wait(PROGRESS_INTERVAL):
+            try:
+                sys.stderr.write(f"gearmodel sweep: progress {self.done}/{self.total} points done, "
+                                 f"{time.monotonic() - self.t0:.0f} s elapsed\n")
+                sys.stderr.flush()
+            except (OSError, ValueError):  # stderr closed
+                return
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        if self._bar is not None:
+            self._bar.update(n)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+        if self._thread is not None:
+            self._stop.set()
+            self._thread.join()
 
 
 # ---------------------------------------------------------------------------- plots
 def plot(rows, out_png) -> Path:
-    """Resonance curves over the mesh frequency: RMS DTE, dynamic factor, RMS bearing forces
-    (alternating parts), one line per (torque, mu)."""
+    """Resonance curves over the mesh frequency: the RMS of the DTE fluctuation (DTE minus its
+    window mean, ``rms_dte_m``) in µm, the dynamic factor, the RMS bearing forces (alternating
+    parts), one line per (torque, mu)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -370,7 +690,7 @@ def plot(rows, out_png) -> Path:
         for q, style in (("y1", "-"), ("z1", "--")):
             axes[2].plot(f, [r[f"F_bearing_{q}_ac_rms_N"] / 1e3 for r in rs], style, marker="o", ms=3,
                          label=f"{q}, {label}")
-    axes[0].set_ylabel("RMS dynamic transmission error [µm]")
+    axes[0].set_ylabel("RMS of the DTE fluctuation,\nDTE − mean DTE [µm]")
     axes[1].set_ylabel("dynamic factor F_peak / F_static [-]")
     axes[2].set_ylabel("RMS bearing force, alternating [kN]")
     axes[2].set_xlabel("mesh frequency [Hz]")
@@ -430,13 +750,40 @@ def add_sweep_command(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=number("tolerance", 0, 1), default=d.tolerance,
                    help=f"relative change between windows that counts as steady [-] (default {d.tolerance:g})")
     p.add_argument("--max-time", type=number("max-time", 0, 1e3, unit="s"), default=d.max_time,
-                   help=f"largest simulated time per point [s] (default {d.max_time:g})")
+                   help=f"cap on the simulated time per point, settling included [s] (default {d.max_time:g}): a "
+                        f"point not steady by then is written with converged = 0; a speed whose settling time plus "
+                        f"one measuring window exceeds it is refused before the sweep starts")
     p.add_argument("--samples-per-mesh", type=number("samples-per-mesh", 6, 10000, integer=True),
                    default=d.samples_per_mesh,
                    help=f"communication steps per mesh cycle, at least [-] (default {d.samples_per_mesh})")
     p.add_argument("--no-plot", action="store_true", help="do not write resonance.png (default: write it)")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true",
+                       help="continue the sweep in OUT/sweep.csv: keep its rows and run only the missing points, "
+                            "after checking (OUT/sweep.json) that it is the same sweep: same FMU, options and points "
+                            "(default: off)")
+    again.add_argument("--overwrite", action="store_true",
+                       help="replace an existing OUT/sweep.csv (default: off; without --resume or --overwrite an "
+                            "existing OUT/sweep.csv is refused)")
     p.set_defaults(func=_cmd_sweep)
     return p
+
+
+def check_fmu_file(fmu, what: str = "--fmu") -> None:
+    """``ValueError`` naming ``fmu`` unless it is a zip archive with a model description and
+    the build metadata of a gearmodel HelicalGearPair FMU."""
+    from gearmodel.fmu_build import BUILD_INFO_FILE
+
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            names = set(zf.namelist())
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError):
+        raise ValueError(f"{what} {str(fmu)!r}: not an FMU (not a zip archive)") from None
+    if "modelDescription.xml" not in names:
+        raise ValueError(f"{what} {str(fmu)!r}: not an FMU (no modelDescription.xml)")
+    if f"resources/{BUILD_INFO_FILE}" not in names:
+        raise ValueError(f"{what} {str(fmu)!r}: not a HelicalGearPair FMU built by gearmodel "
+                         f"(no resources/{BUILD_INFO_FILE})")
 
 
 def _cmd_sweep(args) -> int:
@@ -445,37 +792,43 @@ def _cmd_sweep(args) -> int:
         fmu = Path(args.fmu)
         if not fmu.is_file():
             raise ValueError(f"--fmu {args.fmu!r}: no such file")
-    else:
-        from gearmodel.fmu_build import build_fmu
-
-        fmu = build_fmu(config=args.gear_config, out_dir=out / "fmu", cache_dir=args.cache)
     if args.speeds:
         speeds = args.speeds
     else:
         if args.speed_max < args.speed_min:
             raise ValueError(f"--speed-max {args.speed_max!r} rad/s is below --speed-min {args.speed_min!r} rad/s")
         speeds = list(np.linspace(args.speed_min, args.speed_max, args.points))
+    csv_path = out / "sweep.csv"
+    if csv_path.exists() and not (args.resume or args.overwrite):
+        raise ValueError(f"{csv_path} exists: --resume runs only its missing points, --overwrite replaces it")
+    if args.fmu:
+        check_fmu_file(fmu)
+    else:
+        from gearmodel.fmu_build import build_fmu
+
+        fmu = build_fmu(config=args.gear_config, out_dir=out / "fmu", cache_dir=args.cache, backend="auto")
     from fmpy import read_model_description
 
-    md = read_model_description(str(fmu))
+    try:
+        md = read_model_description(str(fmu))
+    except Exception as exc:  # a damaged model description: fmpy raises lxml/validation errors
+        raise ValueError(f"--fmu {str(fmu)!r}: unreadable model description ({' '.join(str(exc).split())})") from None
     torques = args.torque or [start_k(md, "T1")]
     mus = args.mu or [start_k(md, "mu")]
     options = SteadyStateOptions(samples_per_mesh=args.samples_per_mesh, settle_factor=args.settle_factor,
                                  window_cycles=args.window_cycles, tolerance=args.tolerance, max_time=args.max_time)
-    from gearmodel.drivetrain import gear_info
-
-    for mu in sorted(set(mus)):  # the table's mu range is the FMU's: refuse before any work starts
-        gear_info(fmu, {"mu": mu})
-    points = grid(speeds, torques, mus)
-    csv_path = out / "sweep.csv"
+    points = grid(speeds, torques, mus)  # sweep() checks them all (mu range, steps, memory) before any work
     try:
         rows = sweep(fmu, points, csv_path, options, scheduler=args.scheduler, workers=args.workers,
-                     serial=args.serial, progress=True)
+                     serial=args.serial, progress=True, resume=args.resume, overwrite=args.overwrite)
     except KeyboardInterrupt:
-        kept = max(0, sum(1 for _ in open(csv_path, encoding="utf-8")) - 1) if csv_path.exists() else 0
-        sys.stderr.write(f"gearmodel sweep: interrupted; {kept} of {len(points)} points kept in {csv_path}\n")
+        kept = max(0, csv_path.read_bytes().count(b"\n") - 1) if csv_path.exists() else 0
+        sys.stderr.write(f"gearmodel sweep: interrupted; {kept} of {len(points)} points kept in {csv_path} "
+                         f"(--resume continues)\n")
         raise SystemExit(130) from None
     except (OSError, TimeoutError) as exc:
+        if isinstance(exc, OSError) and exc.filename:  # a file (the CSV, the FMU): main() names it
+            raise
         where = f"--scheduler {args.scheduler}" if args.scheduler else "the local Dask cluster"
         raise ValueError(f"{where}: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
     print(f"wrote {csv_path} ({len(rows)} points)")
@@ -498,6 +851,9 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         sys.stderr.write(f"gearmodel sweep: error: {' '.join(str(exc).split())}\n")
         return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("gearmodel sweep: interrupted\n")
+        return 130
 
 
 if __name__ == "__main__":

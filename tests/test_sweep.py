@@ -6,9 +6,11 @@ steps), the points settle for one slowest modal decay time and measure 4 mesh cy
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -23,6 +25,9 @@ from gearmodel.fmu_build import build_fmu
 REPO = Path(__file__).resolve().parent.parent
 QUICK = sw.SteadyStateOptions(settle_factor=1.0, window_cycles=4, max_time=0.2)
 ENV = {**os.environ, "PYTHONPATH": str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+QUICK_ARGS = ("--settle-factor", "1", "--window-cycles", "4", "--max-time", "0.2")
+#: the progress lines a sweep prints on stderr when it is not a terminal
+PROGRESS = re.compile(r"^gearmodel sweep: progress \d+/\d+ points done, \d+ s elapsed$")
 
 
 @pytest.fixture(scope="session")
@@ -31,9 +36,9 @@ def fmu(tmp_path_factory):
     return build_fmu({"table": {"n_phase": 64, "n_slices": 16}}, out_dir=out, cache_dir=out / "cache", backend="pythonfmu")
 
 
-def _cli(*args, **kw):
+def _cli(*args, env=ENV, **kw):
     return subprocess.run([sys.executable, "-m", "gearmodel.cli", *args], capture_output=True, text=True,
-                          env=ENV, timeout=120, **kw)
+                          env=env, timeout=120, **kw)
 
 
 def test_low_speed_point_is_quasi_static(fmu):
@@ -84,9 +89,12 @@ def test_serial_sweep_equals_a_real_dask_cluster(fmu, tmp_path):
     worker = None
     try:
         deadline = time.monotonic() + 60
-        while not info.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        address = json.loads(info.read_text())["address"]
+        address = None
+        while address is None and time.monotonic() < deadline:  # the file may exist before its text is written
+            try:
+                address = json.loads(info.read_text())["address"]
+            except (OSError, ValueError, KeyError):
+                time.sleep(0.2)
         assert address.startswith("tcp://127.0.0.1:")
         worker = subprocess.Popen([sys.executable, "-m", "dask", "worker", address, "--nthreads", "1",
                                    "--nworkers", "2", "--host", "127.0.0.1", "--no-dashboard"],
@@ -130,7 +138,7 @@ def test_ctrl_c_keeps_the_finished_points(fmu, tmp_path):
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130
-    lines = [ln for ln in err.splitlines() if ln.strip() and "%|" not in ln and "point/s" not in ln]
+    lines = [ln for ln in err.splitlines() if ln.strip() and not PROGRESS.match(ln)]
     assert len(lines) == 1 and "interrupted" in lines[0] and "of 40 points kept" in lines[0], err
     rows = sw.read_csv(csv_path)
     assert 2 <= len(rows) < 40
@@ -171,3 +179,264 @@ def test_options_are_validated():
         sw.OperatingPoint(-1.0, 1000.0, 0.05)
     with pytest.raises(ValueError, match="mu=0.6"):
         sw.OperatingPoint(30.0, 1000.0, 0.6)
+
+
+# ---------------------------------------------------------------------------- issue 11 (hostile test)
+@pytest.fixture(scope="session")
+def other_fmu(fmu):
+    """Another gear FMU, 4 times the default mesh damping: another GUID, other results."""
+    return build_fmu({"table": {"n_phase": 64, "n_slices": 16}, "parameters": {"c_mesh": 1000.0}},
+                     out_dir=Path(fmu).parent / "other", cache_dir=Path(fmu).parent / "cache", backend="pythonfmu")
+
+
+def _one_line(run):
+    lines = [ln for ln in run.stderr.splitlines() if ln.strip() and not PROGRESS.match(ln)]
+    assert len(lines) == 1 and "Traceback" not in run.stderr, run.stderr
+    return lines[0]
+
+
+def test_worker_runs_only_the_fmu_the_scheduler_hashed(fmu, other_fmu, tmp_path, monkeypatch):
+    """Issue 11.1: a worker ran ``<tempdir>/gearmodel-sweep-fmus/<sha[:24]>.fmu`` whenever that
+    file existed. Another (valid) FMU planted there is not run: the worker writes the bytes
+    it received into a fresh private directory (mkdtemp, 0o700, removed afterwards) and
+    checks their full SHA-256; a file planted under the very name is replaced; bytes that do
+    not match and a directory others can write to are refused."""
+    import stat
+    import tempfile
+
+    data = Path(fmu).read_bytes()
+    digest = hashlib.sha256(data).hexdigest()
+    planted = Path(other_fmu).read_bytes()
+    shared = tmp_path / "shared"
+    (shared / "gearmodel-sweep-fmus").mkdir(parents=True)
+    shared.chmod(0o777)
+    for name in (f"{digest[:24]}.fmu", f"{digest}.fmu"):
+        (shared / "gearmodel-sweep-fmus" / name).write_bytes(planted)
+    monkeypatch.setattr(tempfile, "tempdir", str(shared))
+    point = sw.OperatingPoint(40.0, 1000.0, 0.05)
+    row = sw._task(data, digest, point, QUICK, 0)
+    assert row == sw.run_point(fmu, point, QUICK, 0)
+    assert row["rms_dte_m"] != sw.run_point(other_fmu, point, QUICK, 0)["rms_dte_m"]  # what the planted one gives
+    assert [p.name for p in shared.iterdir()] == ["gearmodel-sweep-fmus"]  # the worker's own directory is gone
+
+    seen = {}
+
+    def spy(path, *args, **kw):
+        st = os.stat(Path(path).parent)
+        seen.update(sha=hashlib.sha256(Path(path).read_bytes()).hexdigest(), mode=stat.S_IMODE(st.st_mode),
+                    uid=st.st_uid, folder=Path(path).parent)
+        return {}
+
+    monkeypatch.setattr(sw, "run_point", spy)
+    sw._task(data, digest, point, QUICK, 0)
+    assert seen["sha"] == digest and seen["mode"] == 0o700 and seen["uid"] == os.getuid()
+    assert seen["folder"].parent == shared and not seen["folder"].exists()
+
+    private = tmp_path / "private"
+    private.mkdir()
+    private.chmod(0o700)
+    (private / f"{digest}.fmu").write_bytes(planted)
+    path = sw._worker_fmu(data, digest, private)
+    assert hashlib.sha256(Path(path).read_bytes()).hexdigest() == digest
+    with pytest.raises(ValueError, match="SHA-256"):
+        sw._worker_fmu(planted, digest, private)
+    with pytest.raises(ValueError, match="SHA-256"):
+        sw._worker_fmu(data, digest[:24], private)
+    private.chmod(0o777)
+    with pytest.raises(PermissionError, match="not a private directory"):
+        sw._worker_fmu(data, digest, private)
+
+
+def test_rerun_refuses_to_truncate_and_resume_completes(fmu, tmp_path):
+    """Issue 11.2 on the command line: running again into the same --out truncated the kept
+    rows. Now: exit 2 and one line naming the CSV, --resume and --overwrite (the file is not
+    touched); --resume after a crash (2 rows and a partial third line) keeps the 2 rows,
+    drops the partial line and adds the missing points (equal to a full run); --resume of
+    another sweep is refused; --resume with --overwrite is a usage error; --overwrite replaces."""
+    base = ("sweep", "--fmu", str(fmu), "--serial", "--no-plot", "--out", str(tmp_path), "--settle-factor", "1",
+            "--window-cycles", "4")
+    args = (*base, "--speeds", "20,30,40,50,60", "--max-time", "0.2")
+    assert _cli(*args).returncode == 0
+    csv_path = tmp_path / "sweep.csv"
+    full = csv_path.read_bytes()
+    again = _cli(*args)
+    line = _one_line(again)
+    assert again.returncode == 2 and str(csv_path) in line and "--resume" in line and "--overwrite" in line
+    assert csv_path.read_bytes() == full
+    head = full.splitlines(keepends=True)
+    csv_path.write_bytes(b"".join(head[:3]) + head[3][:25])  # as a crash while writing the third row leaves it
+    run = _cli(*args, "--resume")
+    assert run.returncode == 0, run.stderr
+    now = csv_path.read_bytes()
+    assert now.startswith(b"".join(head[:3])) and sorted(now.splitlines()) == sorted(full.splitlines())
+    other = _cli(*base, "--speeds", "20,30,40,50,60", "--max-time", "0.3", "--resume")
+    line = _one_line(other)
+    assert other.returncode == 2 and "cannot resume" in line and "max_time" in line and "--overwrite" in line
+    both = _cli(*args, "--resume", "--overwrite")
+    assert both.returncode == 2 and "not allowed with" in _one_line(both)
+    assert csv_path.read_bytes() == now
+    assert _cli(*base, "--speeds", "25", "--max-time", "0.2", "--overwrite").returncode == 0
+    assert [r["speed_rad_s"] for r in sw.read_csv(csv_path)] == [25.0]
+
+
+def test_resume_checks_that_it_is_the_same_sweep(fmu, other_fmu, tmp_path, monkeypatch):
+    """Issue 11.2 in the library: resume runs only the points missing from the CSV, with a
+    rebuilt FMU too (other bytes: the build time is in its model description; the same GUID,
+    which gearmodel derives from the build's inputs), and refuses another FMU, other options,
+    other points or a CSV without its manifest, leaving the file as it was."""
+    import dataclasses
+
+    def build(name):  # here, not the session's FMU: the GUID hashes the library's code, which may be edited meanwhile
+        return build_fmu({"table": {"n_phase": 64, "n_slices": 16}}, out_dir=tmp_path / name,
+                         cache_dir=Path(fmu).parent / "cache", backend="pythonfmu")
+
+    first = build("first")
+    points = sw.grid([20.0, 30.0, 40.0, 50.0], [1000.0], [0.05])
+    out = tmp_path / "s.csv"
+    full = sw.sweep(first, points, out, QUICK, serial=True, progress=False)
+    with pytest.raises(FileExistsError, match="resume=True"):
+        sw.sweep(first, points, out, QUICK, serial=True, progress=False)
+    lines = out.read_text().splitlines(keepends=True)
+    out.write_text("".join(lines[:3]) + lines[3][:30])
+    assert sw.read_kept_rows(out) == (full[:2], 1)
+    for _ in range(3):
+        rebuilt = build("rebuilt")
+        if rebuilt.read_bytes() != first.read_bytes():
+            break
+        time.sleep(1.1)
+    assert rebuilt.read_bytes() != first.read_bytes()
+    ran, real = [], sw.run_point
+    monkeypatch.setattr(sw, "run_point", lambda f, p, o, i, **kw: ran.append(i) or real(f, p, o, i, **kw))
+    assert sw.sweep(rebuilt, points, out, QUICK, serial=True, progress=False, resume=True) == full
+    assert ran == [2, 3] and sw.read_kept_rows(out) == (full, 0)
+    before = out.read_bytes()
+    for f, pts, opts, what in ((other_fmu, points, QUICK, "the FMU"),
+                               (first, points, dataclasses.replace(QUICK, max_time=0.3), "options .max_time"),
+                               (first, points[:3], QUICK, "operating points")):
+        with pytest.raises(ValueError, match=f"cannot resume .*{what}"):
+            sw.sweep(f, pts, out, opts, serial=True, progress=False, resume=True)
+    sw.manifest_path(out).unlink()
+    with pytest.raises(ValueError, match="manifest .* is missing"):
+        sw.sweep(first, points, out, QUICK, serial=True, progress=False, resume=True)
+    assert out.read_bytes() == before and ran == [2, 3]
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.07, 0.2])
+def test_ctrl_c_on_a_serial_sweep_ends_cleanly(fmu, tmp_path, delay):
+    """Issue 11.3: SIGINT to ``gearmodel sweep --serial`` running the pythonfmu FMU (whose slave
+    turned a KeyboardInterrupt into fmi2Fatal: SIGSEGV or a traceback) at a few moments: exit
+    130, one line on stderr, the CSV holds complete rows only (points 0, 1, ...)."""
+    speeds = ",".join(str(20.0 + 2 * k) for k in range(40))
+    proc = subprocess.Popen([sys.executable, "-m", "gearmodel.cli", "sweep", "--fmu", str(fmu), "--speeds", speeds,
+                             "--serial", "--out", str(tmp_path), "--no-plot", *QUICK_ARGS],
+                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv_path = tmp_path / "sweep.csv"
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        if csv_path.exists() and csv_path.read_bytes().count(b"\n") >= 3:
+            break
+        time.sleep(0.01)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    rows, dropped = sw.read_kept_rows(csv_path)
+    lines = [ln for ln in err.splitlines() if ln.strip() and not PROGRESS.match(ln)]
+    assert len(lines) == 1 and f"interrupted; {len(rows)} of 40 points kept" in lines[0] and "--resume" in lines[0], err
+    assert dropped == 0 and 2 <= len(rows) < 40 and [r["index"] for r in rows] == list(range(len(rows)))
+
+
+def test_sigint_is_deferred_out_of_the_fmu_calls(fmu):
+    """While a serial sweep runs, SIGINT sets a flag that run_point checks after each step: it
+    then frees the FMU instance and raises KeyboardInterrupt; the handler is restored."""
+    before = signal.getsignal(signal.SIGINT)
+    with sw._DeferredInterrupt() as stop:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)
+        assert stop()
+        with pytest.raises(KeyboardInterrupt):
+            sw.run_point(fmu, sw.OperatingPoint(40.0, 1000.0, 0.05), QUICK, interrupted=stop)
+    assert signal.getsignal(signal.SIGINT) is before
+
+
+def test_max_time_caps_each_point(fmu):
+    """Issue 11.4: --max-time was a floor (0.01 s simulated 13.4 s). A point that does not
+    settle stops at the last whole window within max_time, with converged = 0."""
+    options = sw.SteadyStateOptions(settle_factor=1.0, window_cycles=4, tolerance=1e-12, max_time=0.1)
+    row = sw.run_point(fmu, sw.OperatingPoint(40.0, 1000.0, 0.05), options)
+    window = 4 / row["mesh_frequency_Hz"]
+    assert row["converged"] == 0 and row["windows"] >= 2
+    assert 0.1 - window < row["simulated_time_s"] <= 0.1
+
+
+def test_impossible_points_are_refused_before_any_work(fmu, tmp_path, monkeypatch):
+    """Issue 11.4: ``--speeds 0.5 --max-time 0.01`` (settling alone is longer) and
+    ``--speeds 1e-6`` (a MemoryError asking for 22 TiB) end with exit 2 and one line naming
+    the speed and the option; so does a window too large for memory; the CSV is not created."""
+    for args, words in ((("--speeds", "0.5", "--max-time", "0.01"), ("speed 0.5 rad/s", "--max-time 0.01")),
+                        (("--speeds", "1e-6"), ("speed 1e-06 rad/s", "--max-time")),
+                        (("--speeds", "1", "--max-time", "1000", "--window-cycles", "2000"),
+                         ("speed 1 rad/s", "GiB", "--window-cycles"))):
+        run = _cli("sweep", "--fmu", str(fmu), "--serial", "--no-plot", "--out", str(tmp_path), *args)
+        line = _one_line(run)
+        assert run.returncode == 2 and all(w.replace("--max-time ", "") in line for w in words), line
+        assert "MemoryError" not in run.stderr
+    assert not (tmp_path / "sweep.csv").exists()
+    monkeypatch.setattr(sw, "MAX_STEPS", 1000)
+    with pytest.raises(ValueError, match="speed 40 rad/s.*communication steps"):
+        sw.check_points(fmu, [sw.OperatingPoint(40.0, 1000.0, 0.05)], QUICK)
+
+
+def test_a_file_that_is_not_a_gear_fmu_is_refused_in_one_line(tmp_path):
+    """Issue 11.5: ``--fmu some.json`` ended in a zipfile.BadZipFile traceback."""
+    import zipfile
+
+    some = tmp_path / "some.json"
+    some.write_text('{"z1": 27}')
+    foreign = tmp_path / "foreign.fmu"
+    with zipfile.ZipFile(foreign, "w") as zf:
+        zf.writestr("modelDescription.xml", "<fmiModelDescription/>")
+    for path, words in ((some, "not an FMU"), (foreign, "not a HelicalGearPair FMU")):
+        run = _cli("sweep", "--fmu", str(path), "--out", str(tmp_path / "out"))
+        line = _one_line(run)
+        assert run.returncode == 2 and str(path) in line and words in line, line
+        assert "BadZipFile" not in run.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_progress_lines_when_stderr_is_not_a_terminal(fmu, tmp_path, monkeypatch, capsys):
+    """Issue 11.6: with stderr not a terminal a sweep showed nothing; now a line every
+    PROGRESS_INTERVAL seconds (points done / total, elapsed), also while a point runs."""
+    monkeypatch.setattr(sw, "PROGRESS_INTERVAL", 0.05)
+    real = sw.run_point
+    monkeypatch.setattr(sw, "run_point", lambda *a, **kw: time.sleep(0.2) or real(*a, **kw))
+    sw.sweep(fmu, sw.grid([30.0, 40.0, 50.0], [1000.0], [0.05]), tmp_path / "s.csv", QUICK, serial=True)
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) >= 3 and all(PROGRESS.match(ln) for ln in err), err
+    done = [int(ln.split("progress ")[1].split("/")[0]) for ln in err]
+    assert done == sorted(done) and done[0] == 0 and done[-1] >= 2 and all("/3 points" in ln for ln in err)
+
+
+def test_sweep_leaves_nothing_in_the_temporary_directory(fmu, tmp_path):
+    """Issue 11.6: a Dask sweep left ``gearmodel-sweep-fmus/`` and ``dask-scratch-space/`` in the
+    temporary directory; now neither a serial nor a local-cluster sweep leaves anything."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    for mode in (("--serial",), ("--workers", "1")):
+        run = _cli("sweep", "--fmu", str(fmu), "--speeds", "30,40", *mode, "--no-plot",
+                   "--out", str(tmp_path / mode[0].strip("-")), *QUICK_ARGS, env={**ENV, "TMPDIR": str(tmp)})
+        assert run.returncode == 0, run.stderr
+        assert sorted(p.name for p in tmp.iterdir()) == [], mode
+
+
+def test_resonance_plot_says_what_the_rms_dte_is(tmp_path, monkeypatch):
+    """Issue 11.7: the label said "RMS DTE" for the RMS of the fluctuation; now it says so, in µm."""
+    import matplotlib.figure
+
+    figures, real = [], matplotlib.figure.Figure.savefig
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig",
+                        lambda self, *a, **kw: figures.append(self) or real(self, *a, **kw))
+    rows = [{**dict.fromkeys(sw.COLUMNS, 1.0), "speed_rad_s": s, "mesh_frequency_Hz": 5.0 * s} for s in (10.0, 20.0)]
+    sw.plot(rows, tmp_path / "r.png")
+    label = " ".join(figures[0].axes[0].get_ylabel().split())
+    assert "fluctuation" in label and "mean DTE" in label and label.endswith("[µm]") and "um]" not in label
