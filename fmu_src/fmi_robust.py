@@ -2,10 +2,15 @@
 
 * ``UNITS``: the FMI 2.0 unit definitions in SI base units (kg, m, s, rad) of every unit
   the project's FMUs use, and :func:`unit_definitions` to write those of a model.
-* :class:`RobustAccess`: access to the variable types these FMUs do not have (Integer,
-  Boolean, String) and the parsing of serialized states, both without raising. In
-  pythonfmu 0.7 a Python exception becomes fmi2Fatal and its C++ wrapper then frees the
-  slave twice, which crashes the host later; problems are therefore logged.
+* :class:`RobustAccess`: the FMI 2.0 co-simulation state machine, ``fmi2SetReal`` and the
+  access to the variable types these FMUs do not have (Integer, Boolean, String), and the
+  parsing of serialized states, all without raising. In pythonfmu 0.7 a Python exception
+  becomes fmi2Fatal and its C++ wrapper then frees the slave twice, which crashes the
+  host later; and only ``fmi2DoStep`` can return a status other than fmi2OK (fmi2Discard,
+  when ``do_step`` returns False). What the native backend returns as fmi2Error is
+  therefore a logged error that puts the instance into the error state, where every
+  ``fmi2DoStep`` is discarded naming the error (until fmi2Reset or a valid fmi2SetFMUstate).
+* :func:`seal_state` / :func:`seal_problem`: the SHA-256 checksum of an FMU state.
 
 Bundled into each FMU's resources next to its slave (by ``gearmodel.fmu_build`` and
 ``gearmodel.drivetrain``), so that the FMU runtime needs nothing but the standard library,
@@ -13,13 +18,28 @@ numpy and pythonfmu.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
+import sys
+import weakref
 from types import MappingProxyType
 from xml.etree.ElementTree import Element, SubElement
 
-from pythonfmu import Real
+from pythonfmu import Fmi2Causality, Real
 from pythonfmu.enums import Fmi2Status
+
+#: The states of the FMI 2.0 co-simulation state machine (FMI 2.0.4, section 4.2.4) the
+#: slaves track, by the standard's names (the native backend's too).
+INSTANTIATED, INIT_MODE, STEP_COMPLETE, STEP_FAILED, TERMINATED, ERROR = (
+    "instantiated", "initializationMode", "stepComplete", "stepFailed", "terminated", "error")
+MACHINE_STATES = (INSTANTIATED, INIT_MODE, STEP_COMPLETE, STEP_FAILED, TERMINATED, ERROR)
+#: Where the standard allows fmi2GetXXX and fmi2SetXXX.
+READABLE = (INIT_MODE, STEP_COMPLETE, STEP_FAILED, TERMINATED, ERROR)
+SETTABLE = (INSTANTIATED, INIT_MODE, STEP_COMPLETE)
+#: The states after a successful fmi2ExitInitializationMode.
+INITIALIZED = (STEP_COMPLETE, STEP_FAILED, TERMINATED)
 
 #: Unit definitions in SI base units, FMI 2.0 ``UnitDefinitions``.
 UNITS = MappingProxyType({
@@ -58,43 +78,80 @@ def unit_definitions(units) -> Element:
 
 
 class RobustAccess:
-    """Mixin for an ``Fmi2Slave`` with Real variables only: ``fmi2SetReal`` and the other
-    types' getters and setters log an error for unknown value references instead of
-    raising, and a serialized state that is not JSON is handed on as a refusable marker
-    (the slave's ``_set_fmu_state`` refuses it)."""
+    """Mixin for an ``Fmi2Slave`` with Real variables only (module docstring): the state
+    machine (``_machine``, ``_refused``, ``_error``), ``fmi2SetReal`` (an unknown value
+    reference, an output, or a parameter after initialization: an error, and nothing is
+    set), the other types' getters and setters (an error for any value reference), the
+    registration of Reals without reference cycles, and a serialized state that is not JSON
+    handed on as a refusable marker (the slave's ``_set_fmu_state`` refuses it)."""
+
+    _machine = INSTANTIATED
+    _fault = None      # why the instance is in the error state (the first error)
+
+    def _error(self, message: str) -> None:
+        """What the native backend returns as fmi2Error: a logged error, and the instance is
+        in the error state (fmi2DoStep discards naming the first error)."""
+        self.log(message, Fmi2Status.error)
+        if self._fault is None:
+            self._fault = message
+        self._machine = ERROR
+
+    def _refused(self, function: str, allowed) -> str | None:
+        """None if ``function`` is allowed in the instance's state; else the error (logged,
+        the instance is then in the error state)."""
+        if self._machine in allowed:
+            return None
+        message = f"{function} is not allowed in state {self._machine} (FMI 2.0 co-simulation state machine)"
+        if self._machine == ERROR and self._fault:
+            message += f"; the instance is in the error state: {self._fault}"
+        self._error(message)
+        return message
+
+    def _register_real(self, name, **kwargs) -> None:
+        """Register the Real attribute ``name``. pythonfmu's default accessors are lambdas
+        holding the slave: a reference cycle, so that a freed instance (with its mesh table)
+        would wait for the cyclic garbage collector; these hold a weak reference."""
+        ref = weakref.ref(self)
+        self.register_variable(Real(name, getter=lambda: getattr(ref(), name),
+                                    setter=lambda value: setattr(ref(), name, value), **kwargs))
 
     def set_real(self, vrs, values):
         # pythonfmu's version raises on an unknown value reference (fmi2Fatal, see above)
-        for vr, value in zip(vrs, values):
+        if self._refused("fmi2SetReal", SETTABLE) is not None:
+            return
+        for vr in vrs:  # all checked before any is set: a refused call changes nothing
             var = self.vars.get(vr)
-            if isinstance(var, Real) and var.setter is not None:
-                var.setter(float(value))
-            else:
-                self.log(f"fmi2SetReal: no settable Real variable has value reference {vr}", Fmi2Status.error)
+            if not isinstance(var, Real) or var.setter is None:
+                return self._error(f"fmi2SetReal: no Real variable has value reference {vr}")
+            if var.causality == Fmi2Causality.output:
+                return self._error(f"fmi2SetReal: {var.name} is an output and cannot be set")
+            if var.causality == Fmi2Causality.parameter and self._machine == STEP_COMPLETE:
+                return self._error(f"fmi2SetReal: parameter {var.name} is fixed after initialization")
+        for vr, value in zip(vrs, values):
+            self.vars[vr].setter(float(value))
 
-    def _no_variable(self, kind, vrs, value):
-        if len(vrs):
-            self.log(f"fmi2Get/Set{kind}: this FMU has no {kind} variables (value references {list(vrs)})",
-                     Fmi2Status.error)
+    def _no_variable(self, function, allowed, vrs, value):
+        if self._refused(function, allowed) is None and len(vrs):
+            self._error(f"{function}: this FMU has no {function[7:]} variables (value references {list(vrs)})")
         return [value] * len(vrs)
 
     def get_integer(self, vrs):
-        return self._no_variable("Integer", vrs, 0)
+        return self._no_variable("fmi2GetInteger", READABLE, vrs, 0)
 
     def get_boolean(self, vrs):
-        return self._no_variable("Boolean", vrs, False)
+        return self._no_variable("fmi2GetBoolean", READABLE, vrs, False)
 
     def get_string(self, vrs):
-        return self._no_variable("String", vrs, "")
+        return self._no_variable("fmi2GetString", READABLE, vrs, "")
 
     def set_integer(self, vrs, values):
-        self._no_variable("Integer", vrs, 0)
+        self._no_variable("fmi2SetInteger", SETTABLE, vrs, 0)
 
     def set_boolean(self, vrs, values):
-        self._no_variable("Boolean", vrs, False)
+        self._no_variable("fmi2SetBoolean", SETTABLE, vrs, False)
 
     def set_string(self, vrs, values):
-        self._no_variable("String", vrs, "")
+        self._no_variable("fmi2SetString", SETTABLE, vrs, "")
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes):
@@ -102,6 +159,42 @@ class RobustAccess:
             return json.loads(state.decode("utf-8"))
         except Exception as exc:  # noqa: BLE001 - never raise; _set_fmu_state refuses it
             return {"format": None, "error": f"not a JSON state: {type(exc).__name__}: {exc}"}
+
+
+def state_digest(state: dict) -> str:
+    """SHA-256 (hex) of the canonical JSON (sorted keys, no whitespace) of ``state`` without
+    its ``sha256`` entry."""
+    body = {k: v for k, v in state.items() if k != "sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode("utf-8")).hexdigest()
+
+
+def seal_state(state: dict) -> dict:
+    """``state`` with its checksum (``sha256``: :func:`state_digest`), so that a changed
+    digit of a serialized state is detected at fmi2SetFMUstate."""
+    state["sha256"] = state_digest(state)
+    return state
+
+
+def seal_problem(state: dict) -> str | None:
+    """Why ``state`` (a dict) fails its checksum, or None."""
+    try:
+        if state.get("sha256") == state_digest(state):
+            return None
+    except (TypeError, ValueError) as exc:
+        return f"its checksum cannot be computed ({type(exc).__name__}: {exc})"
+    return "its SHA-256 checksum does not match its content (a corrupted or edited state)"
+
+
+def forget_resources_path(resources) -> None:
+    """Undo the ``sys.path.insert(0, resources)`` of pythonfmu 0.7's fmi2Instantiate, which
+    never removes it (one more entry per instantiation; the FMU's files would shadow the
+    host's). Called from the slave's ``__init__``: the wrapper has imported the slave module
+    by then (and a reset creates the instance again without inserting). Only an entry of
+    an FMU's ``resources/`` (it holds pythonfmu's ``slavemodule.txt``) at the front is
+    removed: at build time pythonfmu's builder removes its own entry itself."""
+    if (resources and sys.path and sys.path[0] == resources
+            and os.path.isfile(os.path.join(resources, "slavemodule.txt"))):
+        del sys.path[0]
 
 
 def step_problem(own_time: float, t, h):

@@ -457,8 +457,14 @@ def gear_info(fmu, parameters=None) -> GearInfo:
     start.update({k: float(v) for k, v in (parameters or {}).items()})
     with zipfile.ZipFile(fmu) as zf, tempfile.TemporaryDirectory(prefix="gm_gear_") as tmp:
         info = json.loads(zf.read(f"resources/{fmu_build.BUILD_INFO_FILE}"))
+        table_file = info.get("table_file") if isinstance(info, dict) else None
+        # as the slave: a plain file name inside resources/ (no directory part, no ..)
+        if not (isinstance(table_file, str) and table_file not in ("", ".", "..")
+                and not any(c in table_file for c in "/\\\0")):
+            raise ValueError(f"{Path(fmu).name}: table_file={table_file!r} in resources/{fmu_build.BUILD_INFO_FILE} "
+                             "is not a plain file name inside resources/")
         path = Path(tmp) / "table.npz"
-        path.write_bytes(zf.read(f"resources/{info['table_file']}"))
+        path.write_bytes(zf.read(f"resources/{table_file}"))
         table = load_table(path, expected_hash=info["table_hash"])
     kwargs = {k: start[k] for k in fmu_build.DYNAMIC_PARAMETERS}
     if start["omega1_start"] > 0:

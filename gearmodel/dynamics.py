@@ -770,6 +770,12 @@ def _as_prepared(table, params) -> PreparedModel:
 
 
 # ---------------------------------------------------------------------------- stepper
+#: The most internal sub-steps one call of :func:`advance` takes (under a second of CPython
+#: at 2.5-4 us per sub-step): a longer interval or a smaller internal step raises ValueError
+#: instead of running for minutes. The native FMUs allow 2,000,000 per fmi2DoStep.
+MAX_SUBSTEPS = 200_000
+
+
 def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -> tuple:
     """(n, h): number and length of the fixed internal sub-steps for an interval dt.
 
@@ -819,7 +825,8 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None)
     exactly with precomputed matrix exponentials and phi-functions; the remainder
     (k_e - k0) delta, contact loss, friction and torques is evaluated at x_n and at two
     stages (t + h/3, t + 2h/3), each with the mesh phase from its own theta1. numpy only;
-    deterministic (no adaptivity, fixed sub-steps n = ceil(dt/h), h <= :func:`internal_step`).
+    deterministic (no adaptivity, fixed sub-steps n = ceil(dt/h), h <= :func:`internal_step`;
+    more than :data:`MAX_SUBSTEPS` of them raise ValueError before any work).
 
     Implementation: each sub-step is one 36x24 matrix-vector product
     (:attr:`Propagator.step`) on a preallocated buffer [x, u_n, u_3, T1, T2, w2] that
@@ -839,6 +846,10 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None)
     if x.size != N_STATE:
         raise ValueError(f"x must have {N_STATE} entries (layout STATE_NAMES), got {x.size}")
     n, h = internal_step(pm, dt, max_step)
+    if n > MAX_SUBSTEPS:
+        raise ValueError(f"the interval dt={dt!r} s needs {n} internal steps of {h:.6g} s, more than the "
+                         f"limit of {MAX_SUBSTEPS} per call (MAX_SUBSTEPS); take shorter intervals or a "
+                         "larger max_step (the FMUs' max_internal_step)")
     regulated = omega_ref is not None
     prop = pm.propagator(h, regulated)
     w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
@@ -853,9 +864,10 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None)
     np.dot(prop.init, va, out=b)
     # ping-pong between the two buffers: (memoryview of the current one, its buffer
     # view, the other buffer that receives x_{n+1}); the result is in ``out`` of the
-    # last sub-step
-    seq = ((mb, vb, a), (ma, va, b)) * (n // 2) + (((mb, vb, a),) if n % 2 else ())
-    out = seq[-1][2]
+    # last sub-step (iterated, never a sequence of length n)
+    from itertools import cycle, islice
+    seq = islice(cycle(((mb, vb, a), (ma, va, b))), n)
+    out = a if n % 2 else b
     (a00, a01, a02, a03, a10, a11, a12, a13,
      a20, a21, a22, a23, a30, a31, a32, a33) = prop.h2
     (b00, b01, b02, b03, b10, b11, b12, b13,

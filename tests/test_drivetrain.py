@@ -278,3 +278,170 @@ def test_component_state_rollback_and_malformed_state(fmus):
     assert exc.value.status == fmi2Discard
     slave.terminate()
     slave.freeInstance()
+
+
+def _component(fmus, model, name="c"):
+    """A pythonfmu component instance through fmpy with its log messages collected."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+    path = fmus["components"][model]
+    md = read_model_description(str(path))
+    messages = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, n, status, cat, msg: messages.append((status, msg.decode())))
+    callbacks.allocateMemory, callbacks.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=name)
+    slave.instantiate(callbacks=callbacks, loggingOn=True)
+    slave._keep = callbacks   # the callbacks must outlive the instance
+    return slave, {v.name: v.valueReference for v in md.modelVariables}, messages
+
+
+def _component_discard(slave, t, h):
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import fmi2Discard
+
+    with pytest.raises(FMICallException) as exc:
+        slave.doStep(t, h)
+    assert exc.value.status == fmi2Discard
+
+
+@pytest.mark.parametrize("misuse, words", [
+    ("terminate", "fmi2DoStep is not allowed in state terminated"),
+    ("set_output", "fmi2SetReal: w is an output and cannot be set"),
+    ("set_parameter", "fmi2SetReal: parameter J is fixed after initialization"),
+    ("unknown", "fmi2GetReal: no Real variable has value reference 999"),
+    ("sub_steps", "more than the limit of 100000 per fmi2DoStep"),
+    ("discarded", "fmi2DoStep is not allowed in state stepFailed"),
+])
+def test_component_misuse_is_an_error_and_later_steps_are_discarded(fmus, misuse, words):
+    """The component slaves follow the FMI 2.0 state machine as the gear pair (and the native
+    backend) do: a misused call changes nothing, is logged as an error, and every later
+    fmi2DoStep is discarded naming it (pythonfmu 0.7 lets no other call return an error).
+    A step needing more than fmi_common.MAX_SUBSTEPS RK4 steps is discarded at once."""
+    import time
+
+    from fmpy.fmi2 import fmi2Error
+
+    slave, vr, messages = _component(fmus, "InductionMotor")
+    slave.setupExperiment(startTime=0.0)
+    if misuse == "sub_steps":
+        slave.setReal([vr["max_internal_step"]], [1e-9])
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    before = slave.getReal([vr["w"], vr["phi"], vr["J"]])
+    if misuse == "terminate":
+        slave.terminate()
+    elif misuse == "set_output":
+        slave.setReal([vr["w"]], [1e3])
+    elif misuse == "set_parameter":
+        slave.setReal([vr["J"]], [2.0])
+    elif misuse == "unknown":
+        slave.getReal([999])
+    elif misuse == "discarded":
+        slave.setReal([vr["tau"]], [float("nan")])
+        _component_discard(slave, 0.0, 1e-3)
+    t0 = time.perf_counter()
+    _component_discard(slave, 0.0, 1e-3)
+    assert time.perf_counter() - t0 < 1.0
+    assert slave.getReal([vr["w"], vr["phi"], vr["J"]]) == before
+    assert any(words in m for _, m in messages), messages
+    assert misuse == "sub_steps" or any(status == fmi2Error and words in m for status, m in messages)
+    slave.freeInstance()
+
+
+def test_component_failed_initialization_reads_nan(fmus):
+    slave, vr, messages = _component(fmus, "InertiaLoad")
+    slave.setupExperiment(startTime=0.0)
+    slave.setReal([vr["J"]], [-1.0])
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    assert all(math.isnan(v) for v in slave.getReal([vr["w"], vr["phi"], vr["P_load"]]))
+    assert any("initialization failed" in m and "J=-1.0" in m for _, m in messages), messages
+    _component_discard(slave, 0.0, 1e-3)
+    slave.freeInstance()
+
+
+def _sealed(state: dict) -> bytes:
+    import hashlib
+
+    body = {k: v for k, v in state.items() if k != "sha256"}
+    digest = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return json.dumps({**body, "sha256": digest}).encode()
+
+
+@pytest.mark.parametrize("model, edit, words", [
+    ("InertiaLoad", None, "checksum does not match"),
+    ("InertiaLoad", ("variables", "w", 1.5), "outputs ['w'] do not follow"),
+    ("InertiaLoad", ("state", "w", 1.5), "do not follow from its internal state"),
+    ("InertiaLoad", ("variables", "P_load", float("nan")), "outputs ['P_load'] do not follow"),
+    ("InertiaLoad", ("state", "phi", float("inf")), "not finite"),
+    ("InertiaLoad", ("fixed", "J", 6.0), "differ from their values at initialization"),
+    ("InertiaLoad", ("machine", None, "running"), "state machine or time is malformed"),
+    ("TorsionalSpringDamper", ("variables", "phi_a", 0.2), "outputs ['tau'] do not follow"),
+])
+def test_component_state_integrity(fmus, model, edit, words):
+    """Component FMU states carry a SHA-256 checksum (an edited blob without it recomputed is
+    refused) and are restored only if their outputs follow from their internal state and
+    inputs and their values are finite; a refused state leaves the instance's own state."""
+    slave, vr, messages = _component(fmus, model)
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    first = next(iter(vr))
+    slave.setReal([vr[first]], [0.7])          # an input
+    slave.doStep(0.0, 1e-3)
+    own = slave.getFMUstate()
+    blob = bytes(slave.serializeFMUstate(own))
+    state = json.loads(blob.decode())
+    assert state["machine"] == "stepComplete" and len(state["sha256"]) == 64
+    if edit is None:
+        bad = blob.replace(b'"time": 0.001', b'"time": 0.002')
+        assert bad != blob
+    else:
+        section, key, value = edit
+        if key is None:
+            state[section] = value
+        else:
+            state[section][key] = value
+        bad = _sealed(state)
+    before = slave.getReal(list(vr.values()))
+    slave.setFMUstate(slave.deSerializeFMUstate(bad))
+    assert any("refused" in m and words in m for _, m in messages), messages
+    assert slave.getReal(list(vr.values())) == before
+    _component_discard(slave, 1e-3, 1e-3)
+    slave.setFMUstate(slave.deSerializeFMUstate(_sealed(json.loads(blob.decode()))))   # intact: accepted
+    slave.doStep(1e-3, 1e-3)
+    slave.freeFMUstate(own)
+    slave.terminate()
+    slave.freeInstance()
+
+
+def test_component_instantiation_leaves_sys_path_alone(fmus):
+    import sys
+
+    path_len = len(sys.path)
+    for k in range(10):
+        slave, _, _ = _component(fmus, "TorsionalSpringDamper", f"s{k}")
+        slave.freeInstance()
+    assert len(sys.path) == path_len
+
+
+def test_gear_info_confines_the_table_file_to_resources(fmus, tmp_path):
+    """gear_info reads the table named in resources/gearpair_build.json only as a plain file
+    name inside resources/ (as the slave does)."""
+    import zipfile
+
+    src = fmus["gear"]
+    for bad in ("../mesh_table.npz", "/etc/hostname", "sub/mesh_table.npz", ".."):
+        dst = tmp_path / "bad.fmu"
+        with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+            for item in zin.infolist():
+                data = zin.read(item.filename)
+                if item.filename == "resources/gearpair_build.json":
+                    data = json.dumps({**json.loads(data), "table_file": bad}).encode()
+                zout.writestr(item, data)
+        with pytest.raises(ValueError, match="is not a plain file name inside resources/"):
+            dt.gear_info(dst)
+    assert dt.gear_info(src).ratio > 1

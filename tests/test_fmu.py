@@ -14,9 +14,11 @@ import gc
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
+import time
 import tracemalloc
 import zipfile
 from dataclasses import dataclass
@@ -477,24 +479,73 @@ def test_a_foreign_or_garbage_state_is_refused(paper, other, source):
     b.free()
 
 
+def _seal(state: dict) -> bytes:
+    """A serialized state with its checksum recomputed as the slave computes it (SHA-256
+    of the canonical JSON without ``sha256``): an edit that passes the integrity check."""
+    import hashlib
+
+    body = {k: v for k, v in state.items() if k != "sha256"}
+    digest = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return json.dumps({**body, "sha256": digest}).encode()
+
+
+def _edited(state: dict, path, value) -> dict:
+    state = json.loads(json.dumps(state))
+    target = state
+    for key in path[:-1]:
+        target = target[key]
+    target[path[-1]] = value
+    return state
+
+
 @pytest.mark.parametrize("path, value, words", [
     (("variables", "T1"), "abc", "are not numbers"),
     (("fixed", "max_internal_step"), "abc", "malformed"),
     (("x",), [0.0] * 5, "malformed"),
     (("time",), None, "time is malformed"),
+    (("machine",), "running", "state-machine fields are malformed"),
+    (("initialized",), False, "initialization flag does not match"),
+    (("fault",), "an error", "fault field is malformed"),
+    (("fixed", "mu"), 0.2, "differ from their values at initialization"),
+    (("variables", "omega1"), 31.0, "['omega1'] do not follow from its state vector"),
+    (("variables", "F_mesh"), math.nan, "['F_mesh'] do not follow from its state vector"),
+    (("x", 8), 31.0, "do not follow from its state vector"),
+    (("x", 2), math.inf, "malformed"),
 ])
 def test_a_malformed_state_of_this_build_is_refused(paper, path, value, words):
-    """Right format and GUID, wrong content: refused with a logged error, never a Python
-    exception (which pythonfmu 0.7 turns into fmi2Fatal)."""
+    """Right format, GUID and checksum, wrong content: refused with a logged error, never a
+    Python exception (which pythonfmu 0.7 turns into fmi2Fatal). A state is restored only
+    if its outputs follow from its state vector and its values are finite."""
     b = Instance(paper, "b").init()
+    b.step(0.0, 1e-3)
     state = json.loads(bytes(b.fmu.serializeFMUstate(b.fmu.getFMUstate())).decode())
-    target = state
-    for key in path[:-1]:
-        target = target[key]
-    target[path[-1]] = value
-    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(json.dumps(state).encode()))
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(_seal(_edited(state, path, value))))
     assert any(status == fmi2Error and words in m for status, m in b.messages), b.messages
-    assert "refused" in _discarded(b, 0.0, 1e-3)
+    assert "refused" in _discarded(b, 1e-3, 1e-3)
+    b.free()
+
+
+def test_a_corrupted_serialized_state_fails_its_checksum(paper):
+    """One changed digit of omega1 in the serialized state (without the checksum recomputed)
+    is refused, and the instance keeps its own state."""
+    b = Instance(paper, "b").init()
+    b.step(0.0, 1e-3)
+    blob = bytes(b.fmu.serializeFMUstate(b.fmu.getFMUstate()))
+    state = json.loads(blob.decode())
+    assert state["sha256"] and state["machine"] == "stepComplete" and state["initialized"] is True
+    omega = repr(state["variables"]["omega1"])
+    digit = next(i for i in range(6, len(omega)) if omega[i].isdigit() and omega[i] != "9")  # 1e-4 or less
+    changed = omega[:digit] + str(int(omega[digit]) + 1) + omega[digit + 1:]
+    assert float(changed) != float(omega)
+    key = f'"omega1": {omega}'.encode()       # the output (the state vector holds it too)
+    assert blob.count(key) == 1
+    own = b.get()
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob.replace(key, f'"omega1": {changed}'.encode())))
+    assert any(status == fmi2Error and "checksum does not match" in m for status, m in b.messages), b.messages
+    np.testing.assert_array_equal(b.get(), own)
+    assert "refused" in _discarded(b, 1e-3, 1e-3)
+    b.fmu.setFMUstate(b.fmu.deSerializeFMUstate(blob))    # the intact blob is accepted
+    b.step(1e-3, 1e-3)
     b.free()
 
 
@@ -531,15 +582,19 @@ def _discarded(inst: Instance, t, h, **inputs) -> str:
     ("T1", 1e9, "beyond the model's range"), ("T2", -1e9, "beyond the model's range"),
 ])
 def test_bad_torque_input_discards_the_step(paper, name, value, words):
+    """A discarded step leaves the instance in stepFailed (FMI 2.0): another fmi2DoStep is
+    refused; the rollback the standard prescribes (fmi2SetFMUstate) continues unchanged."""
     ref = Instance(paper, "ref").init()
     expected = ref.run([0.0, 1e-3, 2e-3])
     ref.free()
     inst = Instance(paper).init()
     inst.step(0.0, 1e-3)
-    good = {k: inst.get([k])[0] for k in ("T1", "T2")}
+    state = inst.fmu.getFMUstate()
     msg = _discarded(inst, 1e-3, 1e-3, **{name: value})
     assert f"input {name}=" in msg and words in msg
-    inst.set(**good)                     # the host corrects the input: the run goes on unchanged
+    assert "not allowed in state stepFailed" in _discarded(inst, 1e-3, 1e-3)
+    inst.fmu.setFMUstate(state)          # the rollback (inputs included): the run goes on unchanged
+    inst.fmu.freeFMUstate(state)
     inst.step(1e-3, 1e-3)
     np.testing.assert_array_equal(inst.get(), expected[-1])
     inst.free()
@@ -551,9 +606,11 @@ def test_bad_torque_input_discards_the_step(paper, name, value, words):
 ])
 def test_bad_communication_step_discards(paper, t, h, words):
     inst = Instance(paper).init()
+    state = inst.fmu.getFMUstate()
     msg = _discarded(inst, t, h)
     assert words in msg
-    inst.step(0.0, 1e-3)                 # a correct step still works afterwards
+    inst.fmu.setFMUstate(state)          # after the rollback a correct step works
+    inst.step(0.0, 1e-3)
     inst.free()
 
 
@@ -575,20 +632,198 @@ def test_invalid_parameter_is_logged_at_initialization_and_steps_are_discarded(p
     inst.set(**{name: value})
     inst.fmu.exitInitializationMode()      # an exception here would corrupt pythonfmu 0.7
     assert any(status == fmi2Error and name in m for status, m in inst.messages), inst.messages
+    assert np.all(np.isnan(inst.get()))    # undefined outputs read NaN (not 0 or a former value)
     msg = _discarded(inst, 0.0, 1e-3)
     assert "initialization failed" in msg and name in msg
     inst.free()
 
 
 def test_unknown_value_references_are_logged_not_fatal(paper):
+    """pythonfmu 0.7 cannot return fmi2Error from fmi2GetReal/SetReal (module docstring of
+    the slave): an unknown value reference is a logged error, NaN is read, and the instance
+    is in the error state, so that the next fmi2DoStep is discarded naming the error; a
+    reset makes it usable again."""
     inst = Instance(paper).init()
     assert math.isnan(inst.fmu.getReal([999])[0])
     inst.fmu.setReal([999], [1.0])
     assert inst.fmu.getInteger([0]) == [0]
     statuses = [status for status, _ in inst.messages]
     assert statuses.count(fmi2Error) == 3
-    inst.step(0.0, 1e-3)                   # the instance is unaffected
+    msg = _discarded(inst, 0.0, 1e-3)
+    assert "not allowed in state error" in msg and "no Real variable has value reference 999" in msg
+    inst.fmu.reset()
+    inst.init()
+    inst.step(0.0, 1e-3)
     inst.free()
+
+
+@pytest.mark.parametrize("misuse, words", [
+    ("terminate", "fmi2DoStep is not allowed in state terminated"),
+    ("set_output", "fmi2SetReal: omega1 is an output and cannot be set"),
+    ("step_in_initialization_mode", "fmi2DoStep is not allowed in state initializationMode"),
+    ("exit_twice", "fmi2ExitInitializationMode is not allowed in state stepComplete"),
+    ("get_before_initialization", "fmi2GetReal is not allowed in state instantiated"),
+    ("integer", "fmi2GetInteger: this FMU has no Integer variables"),
+])
+def test_misuse_is_an_error_and_later_steps_are_discarded(paper, misuse, words):
+    """The FMI 2.0 state machine and the variables' causality, as the native backend enforces
+    them with fmi2Error. pythonfmu 0.7 lets only fmi2DoStep return a status other than fmi2OK
+    (module docstring of the slave), so the misused call returns fmi2OK with a logged error,
+    changes nothing, and the instance is in the error state: every fmi2DoStep returns
+    fmi2Discard naming the error and nothing advances (formerly: fmi2OK and a step)."""
+    inst = Instance(paper)
+    if misuse == "get_before_initialization":
+        inst.get(["mu"])
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    if misuse != "step_in_initialization_mode":
+        inst.fmu.exitInitializationMode()
+    before = inst.get()
+    if misuse == "terminate":
+        inst.fmu.terminate()
+    elif misuse == "set_output":
+        inst.fmu.setReal([inst.vr["omega1"]], [1e3])
+    elif misuse == "exit_twice":
+        inst.fmu.exitInitializationMode()
+    elif misuse == "integer":
+        inst.fmu.getInteger([0])
+    np.testing.assert_array_equal(inst.get(), before)      # nothing changed (omega1 not set)
+    for _ in range(2):
+        assert words in _discarded(inst, 0.0, 1e-3)
+    assert any(status == fmi2Error and words in m for status, m in inst.messages), inst.messages
+    inst.fmu.freeInstance()
+
+
+# ---------------------------------------------------------------------------- bounded work
+@pytest.mark.parametrize("start, h", [
+    ({}, 1000.0), ({}, 1e5), ({"J2": 1e-12}, 1e-3), ({"max_internal_step": 1e-11}, 1e-3),
+    ({"max_internal_step": 1e-15}, 1e-3),
+])
+def test_a_step_needing_too_many_sub_steps_is_discarded_at_once(paper, start, h):
+    """One fmi2DoStep takes at most dynamics.MAX_SUBSTEPS internal steps (under a second of
+    CPython); a step needing more (a long step, a tiny max_internal_step or a tiny inertia
+    with its high natural frequency) is discarded at once, naming the step and the limit
+    (formerly 97 s and 353 MB for h = 1000 s, MemoryError for 1e5 s, 36-120 s for 1 ms)."""
+    inst = Instance(paper).init(**start)
+    t0 = time.perf_counter()
+    msg = _discarded(inst, 0.0, h)
+    assert time.perf_counter() - t0 < 1.0
+    assert f"dt={h!r} s" in msg and f"limit of {dynamics.MAX_SUBSTEPS}" in msg, msg
+    inst.free()
+
+
+def test_a_tiny_internal_step_is_named_at_initialization(paper):
+    inst = Instance(paper).init(max_internal_step=1e-11)
+    assert any("max_internal_step=1e-11" in m and str(dynamics.MAX_SUBSTEPS) in m for _, m in inst.messages)
+    inst.free()
+
+
+def test_the_stepper_iterates_its_sub_steps(paper):
+    """advance() keeps no sequence of its n sub-steps (formerly a tuple of length n: 8 n
+    bytes and more); beyond MAX_SUBSTEPS it raises ValueError before any work."""
+    model, p = library_model(paper)
+    T1, T2 = paper.info["inputs"]["T1"], paper.info["inputs"]["T2"]
+    x = dynamics.static_equilibrium(model, None, T1, p["omega1_start"])
+    dt = 0.5                                   # 20,000 sub-steps
+    n, sub = dynamics.internal_step(model, dt, p["max_internal_step"])
+    assert 10_000 < n <= dynamics.MAX_SUBSTEPS
+    dynamics.advance(x, 0.0, dt, T1, T2, model, max_step=p["max_internal_step"])   # propagator cached
+    tracemalloc.start()
+    try:
+        dynamics.advance(x, 0.0, dt, T1, T2, model, max_step=p["max_internal_step"])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 * n, peak                  # a tuple of n references alone is 8 n bytes
+    too_long = (dynamics.MAX_SUBSTEPS + 10) * sub
+    with pytest.raises(ValueError, match=f"dt={too_long!r} s needs .* limit of {dynamics.MAX_SUBSTEPS}"):
+        dynamics.advance(x, 0.0, too_long, T1, T2, model, max_step=p["max_internal_step"])
+
+
+# ---------------------------------------------------------------------------- damaged resources
+DAMAGED_HOST = textwrap.dedent("""
+    import json, math, sys
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    guid, vr, dirs = sys.argv[1], int(sys.argv[2]), sys.argv[3:]
+    messages = []
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: messages.append(msg.decode()))
+    callbacks.allocateMemory, callbacks.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+    out = {}
+    for unzip in dirs:
+        messages.clear()
+        result = []
+        for run in range(10):
+            slave = FMU2Slave(guid=guid, unzipDirectory=unzip, modelIdentifier="HelicalGearPair",
+                              instanceName=f"run{run}")
+            slave.instantiate(callbacks=callbacks, loggingOn=True)
+            if run % 2:          # freed at once: no message may be left for the freed logger
+                slave.freeInstance()
+                continue
+            slave.setupExperiment(startTime=0.0)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            value = slave.getReal([vr])[0]
+            try:
+                slave.doStep(0.0, 1e-3)
+                status = 0
+            except FMICallException as exc:
+                status = exc.status
+            slave.terminate()
+            slave.freeInstance()
+            result.append([math.isnan(value), status])
+        out[unzip] = {"runs": result, "messages": list(messages)}
+    print(json.dumps(out))
+""")
+
+
+@pytest.mark.parametrize("key, value, words", [
+    (("parameters", "mu"), "abc", "parameters.mu='abc' is not a number"),
+    (("inputs", "T1"), None, "inputs.T1=None is not a number"),
+    (("torque_limit",), None, "TypeError"),
+    (("table_file",), "../gearpair_build.json", "is not a plain file name inside resources/"),
+    (("table_file",), "../../../etc/passwd", "is not a plain file name inside resources/"),
+    (("table_file",), "/etc/hostname", "is not a plain file name inside resources/"),
+    (("table_file",), "sub/mesh_table.npz", "is not a plain file name inside resources/"),
+    (("table_file",), "..", "is not a plain file name inside resources/"),
+    (("table_file",), "missing.npz", "cannot be read"),
+    (("table_hash",), "0" * 64, "hash"),
+    (None, "{ not json", "JSONDecodeError"),
+])
+def test_damaged_build_info_is_reported_and_never_crashes_the_host(paper, tmp_path, key, value, words):
+    """A bad resources/gearpair_build.json (formerly: a start value that is no number made
+    fmi2Instantiate raise, SIGABRT in 3 of 10 runs) or a table_file outside resources/: every
+    read of the resources is inside the slave's error handling. Ten instantiations in a
+    fresh host (half of them freed at once): no crash, the problem is logged naming it,
+    initialization fails, the outputs read NaN and every step is discarded."""
+    unzip = tmp_path / "unzip"
+    shutil.copytree(paper.unzip, unzip)
+    info_file = unzip / "resources" / "gearpair_build.json"
+    if key is None:
+        info_file.write_text(value)
+    else:
+        info = json.loads(info_file.read_text())
+        target = info
+        for k in key[:-1]:
+            target = target[k]
+        target[key[-1]] = value
+        info_file.write_text(json.dumps(info))
+    run = subprocess.run([sys.executable, "-c", DAMAGED_HOST, paper.md.guid, str(paper.vr["theta1"]), str(unzip)],
+                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert run.returncode == 0, (run.returncode, run.stderr[-3000:])
+    result = json.loads(run.stdout.strip().splitlines()[-1])[str(unzip)]
+    assert result["runs"] == [[True, fmi2Discard]] * 5
+    assert all("resources are damaged" in m and words in m for m in result["messages"][:1]), result["messages"]
+    assert any("initialization failed" in m or "not allowed in state error" in m for m in result["messages"])
+
+
+def test_intact_resources_in_the_damaged_host_step(paper, tmp_path):
+    run = subprocess.run([sys.executable, "-c", DAMAGED_HOST, paper.md.guid, str(paper.vr["theta1"]),
+                          str(paper.unzip)], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
+    result = json.loads(run.stdout.strip().splitlines()[-1])[str(paper.unzip)]
+    assert result["runs"] == [[False, 0]] * 5 and result["messages"] == []
 
 
 def test_outputs_in_initialization_mode_show_the_equilibrium(paper):
@@ -649,7 +884,71 @@ def test_instantiate_and_free_100_times_does_not_grow_memory(paper):
         tracemalloc.stop()
     assert footprint > 50_000         # the table alone is larger: the measurement sees instances
     assert growth < footprint, (growth, footprint)
+    # what is left is pythonfmu 0.7's fmi2Instantiate (its findClass keeps the repr of every
+    # class in the entry module's MRO, about 1.1 kB) and fmpy's: nothing of the slave
+    assert growth < 100 * 2_500, growth / 100
     assert (len(sys.path), len(sys.modules)) == (path_len, n_modules)
+
+
+def test_reset_100_times_does_not_grow_memory(paper):
+    """fmi2Reset creates the slave anew (pythonfmu 0.7); the former instance is released
+    at once. Measured after freeing the instance, so that its last table counts as freed."""
+    for _ in range(3):
+        Instance(paper).init().free()
+    gc.collect()
+    tracemalloc.start()
+    try:
+        base = tracemalloc.get_traced_memory()[0]
+        inst = Instance(paper).init()
+        for _ in range(100):
+            inst.fmu.reset()
+            inst.init()
+            inst.step(0.0, 1e-3)
+        inst.free()
+        del inst
+        gc.collect()
+        growth = tracemalloc.get_traced_memory()[0] - base
+    finally:
+        tracemalloc.stop()
+    assert growth < 100 * 1_000, growth / 100   # measured 0.3 kB (fmpy); formerly 8 kB of RSS per reset
+
+
+def test_instantiation_without_setup_experiment_leaves_sys_path_alone(paper):
+    """pythonfmu 0.7 prepends resources/ to sys.path at every fmi2Instantiate; the slave
+    removes it in __init__ (formerly only in fmi2SetupExperiment: one entry more per
+    instantiation that never set up an experiment)."""
+    path_len = len(sys.path)
+    for k in range(20):
+        inst = Instance(paper, f"i{k}")
+        inst.fmu.freeInstance()
+    assert len(sys.path) == path_len
+    assert not [p for p in sys.path if p.startswith(str(paper.unzip))]
+
+
+def test_freed_and_reset_instances_are_released_at_once(paper):
+    """pythonfmu's default accessors (lambdas holding the slave) made every instance a
+    reference cycle: freed and reset instances, each with its mesh table, waited for the
+    cyclic garbage collector. The slaves' accessors hold weak references."""
+    def alive():
+        return sum(1 for o in gc.get_objects() if type(o).__name__ == "HelicalGearPair")
+
+    gc.collect()
+    gc.disable()
+    try:
+        base = alive()
+        for k in range(5):
+            Instance(paper, f"i{k}").init().free()
+        assert alive() == base
+        inst = Instance(paper).init()
+        for _ in range(5):
+            inst.fmu.reset()
+            inst.init()
+            inst.step(0.0, 1e-3)
+        assert alive() == base + 1
+        inst.free()
+        assert alive() == base
+    finally:
+        gc.enable()
 
 
 # ---------------------------------------------------------------------------- build CLI

@@ -13,8 +13,16 @@ and speed; a spring-damper takes angles and speeds and gives torques.
 
 No Python exception ever leaves a slave: in pythonfmu 0.7 an exception becomes
 fmi2Fatal and its C++ wrapper then frees the slave twice (see the HelicalGearPair
-slave, ``fmu_src/helical_gear_pair.py``). Problems are logged and reported through
-``fmi2Discard`` from ``fmi2DoStep``. Log messages reach the host only with logging on.
+slave, ``fmu_src/helical_gear_pair.py``). The slaves follow the FMI 2.0 co-simulation
+state machine; what the native backend returns as fmi2Error (an unknown value reference,
+setting an output or a fixed parameter, a call the state does not allow, failed
+initialization, a refused FMU state) is a logged error that puts the instance into the
+error state, in which ``fmi2DoStep`` returns ``fmi2Discard`` naming it
+(``fmi_robust.RobustAccess``); a failed step is ``fmi2Discard`` and the state stepFailed.
+A step needing more than :data:`MAX_SUBSTEPS` internal steps is discarded. FMU states
+carry a SHA-256 checksum and are restored only if their outputs follow from their
+internal state. Log messages reach the host only with logging on; nothing is logged in
+``__init__`` (pythonfmu would deliver it only with the next call).
 
 The build (:func:`gearmodel.drivetrain.build_component_fmu`) bundles this module and the
 component's module as one package whose name carries the hash of their sources, so
@@ -28,9 +36,14 @@ from xml.etree.ElementTree import Element
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-from .fmi_robust import RobustAccess, changed_parameter, complete_model_description, finite, step_problem
+from .fmi_robust import (ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, READABLE, STEP_COMPLETE,
+                         STEP_FAILED, TERMINATED, RobustAccess, changed_parameter, complete_model_description, finite,
+                         forget_resources_path, seal_problem, seal_state, step_problem)
 
-STATE_FORMAT = "gearmodel-component-state/1"
+STATE_FORMAT = "gearmodel-component-state/2"
+#: The most RK4 sub-steps of ``ceil(h / max_internal_step)`` one fmi2DoStep takes (about
+#: 0.6 s of CPython at ~5.5 us each); a longer step is discarded.
+MAX_SUBSTEPS = 100_000
 
 
 def rk4(f, x, h, n):
@@ -77,11 +90,13 @@ class Component(RobustAccess, Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        forget_resources_path(self.resources)
         self.author = "gearmodel"
         self.version = "1"
         self._time = 0.0
-        self._fixed = None      # parameter values at initialization
-        self._fault = None      # why this instance cannot step
+        self._fixed = None      # parameter values at initialization (None before it succeeded)
+        self._machine = INSTANTIATED  # state of the FMI 2.0 co-simulation state machine
+        self._fault = None      # why this instance is in the error state (the first error)
         for name in self.STATE:
             setattr(self, "_" + name, 0.0)
         for name, _, _, start in self.INPUTS + self.PARAMETERS:
@@ -89,16 +104,16 @@ class Component(RobustAccess, Fmi2Slave):
         for name, _, _ in self.OUTPUTS:
             setattr(self, name, 0.0)
         for name, _, desc, _ in self.INPUTS:
-            self.register_variable(Real(name, causality=Fmi2Causality.input,
-                                        variability=Fmi2Variability.continuous, description=desc))
+            self._register_real(name, causality=Fmi2Causality.input,
+                                variability=Fmi2Variability.continuous, description=desc)
         for name, _, desc, _ in self.PARAMETERS:
-            self.register_variable(Real(name, causality=Fmi2Causality.parameter,
-                                        variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                                        description=desc))
+            self._register_real(name, causality=Fmi2Causality.parameter,
+                                variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                                description=desc)
         for name, _, desc in self.OUTPUTS:
-            self.register_variable(Real(name, causality=Fmi2Causality.output,
-                                        variability=Fmi2Variability.continuous,
-                                        initial=Fmi2Initial.calculated, description=desc))
+            self._register_real(name, causality=Fmi2Causality.output,
+                                variability=Fmi2Variability.continuous,
+                                initial=Fmi2Initial.calculated, description=desc)
 
     # ------------------------------------------------------------------ to be implemented
     def check_parameters(self, p: dict):
@@ -136,9 +151,19 @@ class Component(RobustAccess, Fmi2Slave):
         return {name: getattr(self, name) for name, _, _, _ in self.PARAMETERS}
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self._time = float(start_time)
+        if self._refused("fmi2SetupExperiment", (INSTANTIATED,)) is None:
+            if finite(start_time):
+                self._time = float(start_time)
+            else:
+                self._error(f"fmi2SetupExperiment: startTime={start_time!r} s is not finite")
+
+    def enter_initialization_mode(self):
+        if self._refused("fmi2EnterInitializationMode", (INSTANTIATED,)) is None:
+            self._machine = INIT_MODE
 
     def exit_initialization_mode(self):
+        if self._refused("fmi2ExitInitializationMode", (INIT_MODE,)) is not None:
+            return
         try:
             p = self._parameters()
             problem = next((f"parameter {k}={v!r} must be a finite number" for k, v in p.items()
@@ -149,11 +174,17 @@ class Component(RobustAccess, Fmi2Slave):
                 problem = self._refresh()
         except Exception as exc:  # noqa: BLE001 - never raise (module docstring)
             problem = f"{type(exc).__name__}: {exc}"
-        if problem is not None:
-            self._fault = f"initialization failed: {problem}"
-            self.log(self._fault, Fmi2Status.error)
+        if problem is None:
+            self._machine = STEP_COMPLETE
+            return
+        self._fixed = None
+        for name, _, _ in self.OUTPUTS:   # undefined: NaN, not the provisional values or 0
+            setattr(self, name, math.nan)
+        self._error(f"fmi2ExitInitializationMode: initialization failed: {problem}")
 
     def do_step(self, current_time, step_size):
+        if self._refused("fmi2DoStep", (STEP_COMPLETE,)) is not None:
+            return False      # fmi2Discard; the error is logged, the instance in the error state
         try:
             problem = self._check_step(current_time, step_size)
             if problem is None:
@@ -167,16 +198,24 @@ class Component(RobustAccess, Fmi2Slave):
             problem = f"{type(exc).__name__}: {exc}"
         if problem is not None:
             self.log(f"doStep discarded, state unchanged: {problem}", Fmi2Status.discard)
+            self._machine = STEP_FAILED   # FMI 2.0: restore an FMU state or reset
             return False
         self._time = float(current_time) + float(step_size)
         return True
 
+    def terminate(self):
+        if self._refused("fmi2Terminate", (STEP_COMPLETE, STEP_FAILED)) is None:
+            self._machine = TERMINATED
+
     def _check_step(self, t, h):
-        if self._fault is not None:
-            return self._fault
-        if self._fixed is None:
-            return "the FMU is not initialized (call fmi2ExitInitializationMode first)"
-        return step_problem(self._time, t, h) or changed_parameter(self, self._fixed) or self._check_inputs()
+        problem = step_problem(self._time, t, h) or changed_parameter(self, self._fixed) or self._check_inputs()
+        if problem is None and "max_internal_step" in self._fixed:
+            n = math.ceil(float(h) / self._fixed["max_internal_step"] - 1e-9)
+            if n > MAX_SUBSTEPS:
+                problem = (f"the step of {h!r} s needs {n} internal steps of at most max_internal_step="
+                           f"{self._fixed['max_internal_step']!r} s, more than the limit of {MAX_SUBSTEPS} per "
+                           "fmi2DoStep; take shorter communication steps or a larger max_internal_step")
+        return problem
 
     def _check_inputs(self):
         for name, unit, _, _ in self.INPUTS:
@@ -204,60 +243,116 @@ class Component(RobustAccess, Fmi2Slave):
             setattr(self, name, float(value))
         return None
 
+    def _computed_outputs(self, p: dict) -> dict:
+        """The outputs of the current internal state and inputs, as floats (non-finite ones too)."""
+        return {name: float(value) for name, value in self.outputs(p).items()}
+
     # ------------------------------------------------------------------ variable access
     def get_real(self, vrs):
-        if self._fault is None and (self.FEEDTHROUGH or self._fixed is None):
+        if self._machine not in READABLE:
+            self._refused("fmi2GetReal", READABLE)     # the values are returned all the same
+        elif self._machine != ERROR and (self.FEEDTHROUGH or self._fixed is None):
             try:
                 if self._fixed is not None:  # direct feedthrough: outputs follow the inputs
-                    self._refresh()
-                else:  # before/in initialization mode: outputs of the current start values
+                    for name, value in self._computed_outputs(self._fixed).items():
+                        setattr(self, name, value)
+                else:  # in initialization mode: outputs of the current start values
                     self._provisional_outputs()
             except Exception as exc:  # noqa: BLE001
-                self.log(f"fmi2GetReal: {type(exc).__name__}: {exc}", Fmi2Status.error)
+                self._error(f"fmi2GetReal: {type(exc).__name__}: {exc}")
         values = []
         for vr in vrs:
             var = self.vars.get(vr)
             if isinstance(var, Real):
                 values.append(float(var.getter()))
             else:
-                self.log(f"fmi2GetReal: no Real variable has value reference {vr}", Fmi2Status.error)
+                self._error(f"fmi2GetReal: no Real variable has value reference {vr}")
                 values.append(math.nan)
         return values
 
     # ------------------------------------------------------------------ FMU state (JSON)
     def _get_fmu_state(self):
         names = [v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS]
-        return {"format": STATE_FORMAT, "model": type(self).__name__, "time": self._time,
-                "variables": {n: float(getattr(self, n)) for n in names},
-                "state": {n: float(getattr(self, "_" + n)) for n in self.STATE},
-                "fixed": self._fixed, "fault": self._fault}
+        if self._fixed is not None and self.FEEDTHROUGH and self._machine != ERROR:
+            try:  # outputs with direct feedthrough as of the current inputs (consistent state)
+                for name, value in self._computed_outputs(self._fixed).items():
+                    setattr(self, name, value)
+            except Exception:  # noqa: BLE001 - never raise; the state is checked when set
+                pass
+        try:
+            return seal_state({"format": STATE_FORMAT, "model": type(self).__name__, "machine": self._machine,
+                               "time": self._time, "variables": {n: float(getattr(self, n)) for n in names},
+                               "state": {n: float(getattr(self, "_" + n)) for n in self.STATE},
+                               "fixed": None if self._fixed is None else dict(self._fixed), "fault": self._fault})
+        except Exception as exc:  # noqa: BLE001 - never raise; a state fmi2SetFMUstate refuses
+            self._error(f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}")
+            return {"format": None, "error": f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}"}
 
     def _set_fmu_state(self, state):
         # Everything is parsed and checked before anything is assigned, and nothing raises:
         # a Python exception here would become fmi2Fatal (see the module docstring).
-        names = {v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS}
+        saved = {name: getattr(self, name) for name in self._state_attributes()}
         try:
-            if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
-                    and state.get("model") == type(self).__name__):
-                raise ValueError("not a state of this FMU")
-            if set(state["variables"]) != names or set(state["state"]) != set(self.STATE):
-                raise ValueError("the state's variables do not match this FMU")
-            variables = {n: float(v) for n, v in state["variables"].items()}
-            internal = {n: float(v) for n, v in state["state"].items()}
-            fixed = state["fixed"]
-            if fixed is not None:
-                if set(fixed) != {v[0] for v in self.PARAMETERS}:
-                    raise ValueError("the state's parameters do not match this FMU")
-                fixed = {n: float(v) for n, v in fixed.items()}
-            time, fault = float(state["time"]), state["fault"]
-            if not (math.isfinite(time) and (fault is None or isinstance(fault, str))):
-                raise ValueError("the state's time or fault is malformed")
+            problem = self._state_problem(state)
         except Exception as exc:  # noqa: BLE001 - never raise
-            self._fault = f"the last fmi2SetFMUstate was refused: {exc}"
-            self.log(self._fault, Fmi2Status.error)
+            problem = f"{type(exc).__name__}: {exc}"
+        if problem is not None:
+            for name, value in saved.items():   # the check assigns tentatively: undo it
+                setattr(self, name, value)
+            self._error(f"fmi2SetFMUstate: the state was refused: {problem}")
             return
-        for name, value in variables.items():
-            setattr(self, name, value)
+        self._machine, self._fault = state["machine"], state["fault"]
+
+    def _state_attributes(self):
+        return ([v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS] + ["_" + n for n in self.STATE]
+                + ["_time", "_fixed"])
+
+    def _state_problem(self, state):
+        """Why ``state`` is not a state this instance can be in, or None (the state is then
+        assigned, except its state-machine fields)."""
+        if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
+                and state.get("model") == type(self).__name__):
+            return "not a state of this FMU" + (f" ({state['error']})" if isinstance(state, dict)
+                                                and "error" in state else "")
+        problem = seal_problem(state)
+        if problem is not None:
+            return problem
+        names = [v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS]
+        variables, internal, fixed = state.get("variables"), state.get("state"), state.get("fixed")
+        if not (isinstance(variables, dict) and set(variables) == set(names)
+                and isinstance(internal, dict) and set(internal) == set(self.STATE)):
+            return "the state's variables do not match this FMU"
+        values = {**variables, **internal, **(fixed if isinstance(fixed, dict) else {})}
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values.values()):
+            return "the state's variables are not all numbers"
+        machine, fault, time = state.get("machine"), state.get("fault"), state.get("time")
+        if machine not in MACHINE_STATES or not finite(time):
+            return "the state's state machine or time is malformed"
+        if (machine == ERROR) != isinstance(fault, str) or (fault is not None and not isinstance(fault, str)):
+            return "the state's fault field is malformed"
+        initialized = fixed is not None
+        if (machine in INITIALIZED and not initialized) or (machine in (INSTANTIATED, INIT_MODE) and initialized):
+            return f"the state's parameters do not match its state {machine}"
+        if initialized:
+            if not isinstance(fixed, dict) or set(fixed) != {v[0] for v in self.PARAMETERS}:
+                return "the state's parameters do not match this FMU"
+            if not all(finite(v) for v in list(fixed.values()) + list(internal.values())):
+                return "the state's parameters or internal state are not finite"
+            problem = self.check_parameters(fixed)
+            if problem is not None:
+                return f"the state's parameters are invalid: {problem}"
+            if any(float(variables[k]) != float(v) for k, v in fixed.items()):
+                return "the state's parameters differ from their values at initialization"
+        for name in names:   # assigned tentatively (undone by the caller if refused)
+            setattr(self, name, float(variables[name]))
         for name, value in internal.items():
-            setattr(self, "_" + name, value)
-        self._time, self._fixed, self._fault = time, fixed, fault
+            setattr(self, "_" + name, float(value))
+        self._time = float(time)
+        self._fixed = None if fixed is None else {k: float(v) for k, v in fixed.items()}
+        if initialized:
+            computed = self._computed_outputs(self._fixed)
+            wrong = sorted(k for k, v in computed.items()
+                           if not (v == getattr(self, k) or (math.isnan(v) and math.isnan(getattr(self, k)))))
+            if wrong:
+                return f"the state's outputs {wrong} do not follow from its internal state and inputs"
+        return None
