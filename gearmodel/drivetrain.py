@@ -207,11 +207,21 @@ class Assembly:
         return next(i for i in self.instances if i.name == name)
 
 
+class _Log(list):
+    """The FMUs' log lines ("instance: message"), and the instances that logged an error."""
+
+    def __init__(self):
+        super().__init__()
+        self.errors = []
+
+
 def _callbacks(messages):
     from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 
     def log(env, name, status, category, message):
         messages.append(f"{name.decode(errors='replace')}: {message.decode(errors='replace')}")
+        if status >= 3:   # fmi2Error or fmi2Fatal: remembered per instance (see _Instances)
+            messages.errors.append(name.decode(errors="replace"))
 
     cb = fmi2CallbackFunctions()
     cb.logger = fmi2CallbackLoggerTYPE(log)
@@ -227,7 +237,7 @@ class _Instances:
         from fmpy import extract, read_model_description
         from fmpy.fmi2 import FMU2Slave
 
-        self.messages = []
+        self.messages = _Log()
         self._callbacks = _callbacks(self.messages)
         self._tmp = tempfile.mkdtemp(prefix="gm_master_")
         self.slaves, self.vr, self.outputs, self.inputs = {}, {}, {}, {}
@@ -267,6 +277,9 @@ class _Instances:
                 except FMICallException as exc:   # a native FMU refuses invalid parameters here
                     why = self.messages[-1] if self.messages else "no message"
                     raise RuntimeError(f"instance {name}: fmi2ExitInitializationMode failed ({exc}): {why}") from None
+                if name in self.messages.errors:    # a pythonfmu FMU can only log it (it returns OK)
+                    why = next(m for m in reversed(self.messages) if m.startswith(f"{name}: "))
+                    raise RuntimeError(f"instance {name}: initialization failed: {why}")
         except Exception:
             self.close()
             raise

@@ -123,14 +123,16 @@ HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bendin
     # below 1e4 N/m a 40 kg gear would hang at 2 Hz: no bearing (and 1e-300 overflows the step)
     _par("k_bearing", "N/m", "bearing stiffness (y and z, both gears)", lo=1e4, hi=1e13, lo_open=False),
     _par("c_bearing", "N.s/m", "bearing damping (y and z, both gears)", lo=0.0, hi=1e9, lo_open=False),
-    _par("m1", "kg", "pinion mass", lo=0.0, hi=1e5),
-    _par("m2", "kg", "gear mass", lo=0.0, hi=1e5),
-    _par("J1", "kg.m2", "pinion polar moment of inertia", lo=0.0, hi=1e4),
-    _par("J2", "kg.m2", "gear polar moment of inertia", lo=0.0, hi=1e4),
+    # lower bounds: a 10 mm steel gear (1e-3 kg, 1e-8 kg m2); below, the mesh mode's period
+    # (and so the internal step) shrinks without physical meaning
+    _par("m1", "kg", "pinion mass", lo=1e-3, hi=1e5, lo_open=False),
+    _par("m2", "kg", "gear mass", lo=1e-3, hi=1e5, lo_open=False),
+    _par("J1", "kg.m2", "pinion polar moment of inertia", lo=1e-8, hi=1e4, lo_open=False),
+    _par("J2", "kg.m2", "gear polar moment of inertia", lo=1e-8, hi=1e4, lo_open=False),
     _par("omega1_start", "rad/s", "pinion speed at the start (static equilibrium under T1)",
          lo=0.0, hi=1e5, lo_open=False),
     _par("max_internal_step", "s", "largest internal integration step within one communication step",
-         lo=0.0, hi=1.0, hi_open=False),
+         lo=1e-8, hi=1.0, lo_open=False, hi_open=False),
     _out("y1", "m", "pinion displacement along y (line-of-action direction)"),
     _out("z1", "m", "pinion axial displacement z"),
     _out("theta1", "rad", "pinion rotation angle"),

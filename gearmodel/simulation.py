@@ -124,6 +124,17 @@ def _check_torque(name, values, limit, what):
         raise ValueError(f"{name}={first:g} N m is outside the allowed range [{lo:.4g}, {hi:.4g}] N m ({what})")
 
 
+def _advance_interval(x, t, dt, T1, T2, pm, max_step, omega_ref, n_sub):
+    """dynamics.advance over one output interval, in chunks of at most dynamics.MAX_SUBSTEPS
+    internal steps (long output intervals are allowed; advance bounds a single call)."""
+    chunks = -(-n_sub // dy.MAX_SUBSTEPS)
+    if chunks == 1:
+        return dy.advance(x, t, dt, T1, T2, pm, max_step=max_step, omega_ref=omega_ref)
+    for k in range(chunks):
+        x = dy.advance(x, t + k * dt / chunks, dt / chunks, T1, T2, pm, max_step=max_step, omega_ref=omega_ref)
+    return x
+
+
 def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParameters(), duration: float = 0.5,
              dt_out: float | None = None, T1=None, T2=None, load: str = "speed", omega1: float | None = None,
              settle: float | None = None, max_step: float | None = None) -> SimulationResult:
@@ -211,7 +222,7 @@ def simulate(table: MeshTable, params: dy.DynamicParameters = dy.DynamicParamete
     xs[0] = x
     wall = time.perf_counter()
     for j in range(n_out):
-        x = dy.advance(x, tt[j], dt_out, t1s[j], t2s[j], pm, max_step=max_step, omega_ref=omega_ref)
+        x = _advance_interval(x, tt[j], dt_out, t1s[j], t2s[j], pm, max_step, omega_ref, n_sub)
         xs[j + 1] = x
     wall = time.perf_counter() - wall
     t2_load = dy.load_torque(xs, t2s, pm, omega_ref)

@@ -308,3 +308,14 @@ def test_default_internal_step_meets_the_accuracy_contract(native):
     dte = _fmu_run(native, 300)[:, OUTPUTS.index("dte")]
     rms = np.sqrt(np.mean((dte_ref - dte_ref.mean()) ** 2))
     assert np.max(np.abs(dte - dte_ref)) <= 1e-3 * rms
+
+
+@pytest.mark.parametrize("backend", ["native", "pythonfmu"])
+def test_drivetrain_names_a_component_that_fails_initialization(backend, tmp_path):
+    """Both backends: the master stops at initialization naming the instance and the
+    parameter (the native FMU returns fmi2Error, the pythonfmu one can only log it)."""
+    from gearmodel import drivetrain as dt
+    comps = dt.build_component_fmus(tmp_path, backend=backend)
+    asm = dt.Assembly((dt.Instance("load", comps["InertiaLoad"], {"k_q": -1.0}),), ())
+    with pytest.raises(RuntimeError, match=r"instance load: .*k_q"):
+        dt.simulate(asm, 1e-3, 1e-4)
