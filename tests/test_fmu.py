@@ -696,8 +696,7 @@ def test_misuse_is_an_error_and_later_steps_are_discarded(paper, misuse, words):
 
 # ---------------------------------------------------------------------------- bounded work
 @pytest.mark.parametrize("start, h", [
-    ({}, 1000.0), ({}, 1e5), ({"J2": 1e-12}, 1e-3), ({"max_internal_step": 1e-11}, 1e-3),
-    ({"max_internal_step": 1e-15}, 1e-3),
+    ({}, 1000.0), ({}, 1e5), ({"max_internal_step": 1e-8}, 1e-2),
 ])
 def test_a_step_needing_too_many_sub_steps_is_discarded_at_once(paper, start, h):
     """One fmi2DoStep takes at most dynamics.MAX_SUBSTEPS internal steps (under a second of
@@ -712,9 +711,12 @@ def test_a_step_needing_too_many_sub_steps_is_discarded_at_once(paper, start, h)
     inst.free()
 
 
-def test_a_tiny_internal_step_is_named_at_initialization(paper):
-    inst = Instance(paper).init(max_internal_step=1e-11)
-    assert any("max_internal_step=1e-11" in m and str(dynamics.MAX_SUBSTEPS) in m for _, m in inst.messages)
+@pytest.mark.parametrize("name, value", [("J2", 1e-12), ("max_internal_step", 1e-11), ("max_internal_step", 1e-15)])
+def test_unphysically_small_inertia_or_internal_step_is_refused_at_initialization(paper, name, value):
+    """Below the contract's bounds (J >= 1e-8 kg m2, max_internal_step >= 1e-8 s) the FMU
+    refuses to initialise, naming the parameter (formerly such steps hung for 36-120 s)."""
+    inst = Instance(paper).init(**{name: value})
+    assert any(f"{name}={value!r}" in m and "outside the allowed range" in m for _, m in inst.messages)
     inst.free()
 
 
