@@ -745,7 +745,12 @@ static void work_bounds(void) {
     if (vr_of("max_internal_step") < 0) return;
     section("bounded work per fmi2DoStep (MODEL_MAX_SUBSTEPS = 2,000,000)");
     refused_quickly(NULL, 0.0, 1000.0, "a 1000 s communication step");
-    refused_quickly("max_internal_step", 1e-11, 1.0, "max_internal_step = 1e-11 s with a 1 s step");
+    if (is_gear) {   /* the gear pair's contract bounds max_internal_step to [1e-8, 1] s */
+        refused_quickly("max_internal_step", 1e-8, 1.0, "max_internal_step = 1e-8 s (the lower bound) with a 1 s step");
+        refuse_init("max_internal_step", 1e-11, "max_internal_step");
+    } else {
+        refused_quickly("max_internal_step", 1e-11, 1.0, "max_internal_step = 1e-11 s with a 1 s step");
+    }
 }
 
 /* ------------------------------------------------------------------ FMU state */
