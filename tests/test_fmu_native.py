@@ -319,3 +319,28 @@ def test_drivetrain_names_a_component_that_fails_initialization(backend, tmp_pat
     asm = dt.Assembly((dt.Instance("load", comps["InertiaLoad"], {"k_q": -1.0}),), ())
     with pytest.raises(RuntimeError, match=r"instance load: .*k_q"):
         dt.simulate(asm, 1e-3, 1e-4)
+
+
+def test_no_compiler_is_one_line_naming_the_pythonfmu_backend(tmp_path):
+    """`--backend native` without a C compiler: exit code 2, one line on stderr that says what
+    to do; `--backend auto` then falls back to the pythonfmu backend."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+    repo = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "CC": "no-such-compiler-anywhere"}
+    out = subprocess.run([sys.executable, str(repo / "build_fmu.py"), "--backend", "native", "--out", str(tmp_path)],
+                         capture_output=True, text=True, env=env)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no C compiler" in lines[0] and "--backend pythonfmu" in lines[0], out.stderr
+    from gearmodel.fmu_build import resolve_backend
+    os.environ["CC"], saved = "no-such-compiler-anywhere", os.environ.get("CC")
+    try:
+        assert resolve_backend("auto") == "pythonfmu"
+    finally:
+        if saved is None:
+            del os.environ["CC"]
+        else:
+            os.environ["CC"] = saved
