@@ -6,7 +6,7 @@ the same assembly run by fmpy.ssp and by libcosim.
 
 Prints how far the runs differ and the steady-state checks (speed ratio, power balance
 with the tooth-friction loss); writes DIR/drivetrain.ssp and DIR/drivetrain.png (speeds,
-torques, dynamic transmission error). About half a minute.
+torques, dynamic transmission error). About 15 s on a 2-core machine (native FMUs).
 """
 import sys
 import threading

@@ -6,7 +6,7 @@ The same as ``gearmodel sweep --out DIR --points N --workers N``: writes DIR/swe
 (one row per pinion speed, appended as each finishes; an existing one is kept unless
 --resume continues it or --overwrite replaces it) and DIR/resonance.png (RMS of the DTE
 fluctuation, dynamic factor, RMS bearing forces over the mesh frequency). The mesh mode of the paper
-case (about 2.6 kHz) is reached near 520 rad/s. 24 points take about half a minute on 2 cores.
+case (about 2.6 kHz) is reached near 520 rad/s. 24 points take about 10 s on 2 cores (native FMU).
 """
 import argparse
 import sys

@@ -4,7 +4,7 @@ own mesh table), in one assembly and one process, run up from rest by an inducti
     python examples/two_stage_gearbox.py [--out DIR] [--time SECONDS]
 
 Writes DIR/two_stage.png (speeds, torques, orbits y-z of both pinions) and prints the
-steady-state speed ratio and power balance. About a minute on a laptop.
+steady-state speed ratio and power balance. About 15 s on a 2-core machine (native FMUs).
 """
 import sys
 from pathlib import Path
