@@ -1,18 +1,17 @@
-"""Drivetrain co-simulation: component FMUs, assemblies of FMUs and a fixed-step master.
+"""The drivetrain: motor -> input shaft -> gear FMU -> output shaft -> load, as FMUs.
 
-Three layers:
+:class:`DrivetrainParameters`, :func:`drivetrain_assembly`, :func:`two_stage_assembly`,
+:func:`steady_state`: the drivetrain, started at its predicted operating point, and the
+steady-state checks (speed ratio, power balance with the mesh friction loss);
+:func:`gear_info` reads a built gear FMU (its start values and the library's prepared model
+for its own table). It is built on two modules, whose names are re-exported here:
 
-1. **Component FMUs** (``fmu_src/components/``): :func:`build_component_fmus` builds the
-   ``InductionMotor``, ``TorsionalSpringDamper`` and ``InertiaLoad`` FMUs (pythonfmu),
-   each bundled as a package named after the hash of its sources, like the gear FMU
-   (:mod:`gearmodel.fmu_build`, whose entry-module work-around for pythonfmu 0.7 is reused).
-2. **Assemblies and the master** (:class:`Assembly`, :func:`simulate`): instances of FMUs
-   with start values and output-to-input connections, run by a fixed-step master on
-   fmpy's ``FMU2Slave`` API.
-3. **The drivetrain** (:class:`DrivetrainParameters`, :func:`drivetrain_assembly`,
-   :func:`two_stage_assembly`, :func:`steady_state`): motor -> input shaft -> gear FMU
-   -> output shaft -> load, started at its predicted operating point, and the steady-state
-   checks (speed ratio, power balance with the mesh friction loss).
+1. **Component FMUs** (:mod:`gearmodel.components`): :func:`build_component_fmus` builds the
+   ``InductionMotor``, ``TorsionalSpringDamper`` and ``InertiaLoad`` FMUs.
+2. **Assemblies and the master** (:mod:`gearmodel.cosim`: :class:`Assembly`,
+   :func:`simulate`): instances of FMUs with start values and output-to-input
+   connections, run by a fixed-step master on fmpy's ``FMU2Slave`` API (coupling order,
+   the shaft-damping condition d >= 2 k h and the initial inputs: its module docstring).
 
 Causality (Modelica Standard Library FMU adaptors, ``GeneralTorqueToAngleAdaptor`` /
 ``GeneralAngleToTorqueAdaptor``): inertia-like blocks (motor, gear pair, load) take
@@ -23,418 +22,22 @@ give torques::
     gear.theta1,omega1 ──> shaft_in.phi_b,w_b
     gear.theta2,omega2 ──> shaft_out.phi_a,w_a   shaft_out.tau ──> gear.T2, load.tau
     load.phi,w ──> shaft_out.phi_b,w_b
-
-Coupling order of the master (:func:`simulate`)
------------------------------------------------
-Fixed communication step h, communication points t_n = t_0 + n h.
-
-* ``"jacobi"`` (default): at t_n every input holds the value of its source output at
-  t_n; all instances step [t_n, t_n + h] (in the listed order, which does not matter);
-  then all outputs are read and copied to the inputs. This is the scheme of libcosim's
-  fixed-step algorithm and of ``fmpy.ssp.simulate_ssp``. A spring-damper's torque read
-  after its step is the torque of the angles at t_n, so the coupled inertias see it one
-  step late: the coupling adds a negative damping of about k h to a shaft of stiffness
-  k (a delayed spring force k x(t - h) ~ k x - k h x'; Benedikt, Watzenig & Hofer,
-  Math. Comput. Model. Dyn. Syst. 19 (2013) 451-470). :class:`DrivetrainParameters`
-  therefore requires the shaft damping d >= 2 k h.
-* ``"gauss-seidel"``: the instances step one after the other in the listed order; each
-  takes its inputs from the latest outputs (already at t_n + h for instances stepped
-  before it in this communication step).
-
-Initial inputs (``initial_inputs``):
-
-* ``"outputs"`` (default): after every instance has left initialization mode, every input
-  is set from its source output, repeated until the direct-feedthrough chains (shaft
-  torques) have propagated: the first step starts from the initialized outputs.
-* ``"zero"``: every connected input is 0 during the first step, which is what
-  ``fmpy.ssp.simulate_ssp`` does (its connector values start at 0.0); with it the master
-  reproduces that run exactly.
-
-libcosim propagates values already in initialization mode, where the gear FMU still shows
-zeros (it computes its static equilibrium at fmi2ExitInitializationMode); its first step
-therefore starts from slightly different inputs (see :mod:`gearmodel.ssp`).
 """
 from __future__ import annotations
 
-import hashlib
 import json
 import math
-import os
-import shutil
-import sys
 import tempfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
 
-import gearmodel
-from gearmodel import fmu_build, fmu_contract
-
-COMPONENT_DIR = next((p for p in (Path(gearmodel.__file__).resolve().parent / "fmu_src" / "components",
-                                  fmu_build.REPO_ROOT / "fmu_src" / "components") if p.is_dir()),
-                     fmu_build.REPO_ROOT / "fmu_src" / "components")
-#: model name -> source file of the component slave (in fmu_src/components/).
-COMPONENTS = {
-    "InductionMotor": "induction_motor.py",
-    "TorsionalSpringDamper": "torsional_spring_damper.py",
-    "InertiaLoad": "inertia_load.py",
-}
-COMMON_SOURCE = "fmi_common.py"
-
-
-# ============================================================================ component FMUs
-def build_component_fmu(model: str, out_dir) -> Path:
-    """Build ``<out_dir>/<model>.fmu`` for a model of :data:`COMPONENTS`; return its path.
-
-    The slave, :mod:`fmi_common` and the shared ``fmu_src/fmi_robust.py`` are bundled as the
-    package ``gmcomp_<tag>`` (tag: 12
-    hex digits of the SHA-256 of the sources and the pythonfmu version), with
-    ``gearmodel.fmu_build.ENTRY_MODULE`` as pythonfmu's entry module.
-    """
-    from pythonfmu import FmuBuilder
-    from pythonfmu import __version__ as pythonfmu_version
-
-    if model not in COMPONENTS:
-        raise ValueError(f"model={model!r} is not a component; allowed: {', '.join(COMPONENTS)}")
-    slave = (COMPONENT_DIR / COMPONENTS[model]).read_text(encoding="utf-8")
-    common = (COMPONENT_DIR / COMMON_SOURCE).read_text(encoding="utf-8")
-    robust = fmu_build.ROBUST_SOURCE.read_text(encoding="utf-8")
-    contract = Path(fmu_contract.__file__).read_text(encoding="utf-8")
-    tag = hashlib.sha256(json.dumps([model, slave, common, robust, contract, pythonfmu_version]).encode()
-                         ).hexdigest()[:12]
-    package, entry = f"gmcomp_{tag}", f"{model.lower()}_{tag}"
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="gm_component_") as tmp:
-        stage = Path(tmp)
-        pkg = stage / package
-        pkg.mkdir()
-        (pkg / "__init__.py").write_text(f'"""gearmodel drivetrain component {model}, build {tag}."""\n')
-        (pkg / "fmi_common.py").write_text(common, encoding="utf-8")
-        (pkg / "fmi_robust.py").write_text(robust, encoding="utf-8")
-        (pkg / "fmu_contract.py").write_text(contract, encoding="utf-8")
-        (pkg / "slave.py").write_text(slave, encoding="utf-8")
-        script = stage / f"{entry}.py"
-        script.write_text(fmu_build.ENTRY_MODULE.format(model=model, tag=tag, package=package), encoding="utf-8")
-        tmp_fmu = out_dir / f".{model}.{os.getpid()}.fmu"
-        saved_path = list(sys.path)
-        try:
-            FmuBuilder.build_FMU(script, dest=tmp_fmu, project_files=[pkg],
-                                 needsExecutionTool=True, canHandleVariableCommunicationStepSize=True,
-                                 canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
-                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        finally:
-            sys.path[:] = saved_path
-            for name in [n for n in sys.modules if n in (entry, package) or n.startswith(package + ".")]:
-                del sys.modules[name]
-        final = out_dir / f"{model}.fmu"
-        os.replace(tmp_fmu, final)
-    return final
-
-
-def build_component_fmus(out_dir, backend: str = "auto") -> dict:
-    """Build all component FMUs into ``out_dir``: ``{model: path}``.
-
-    ``backend`` as for :func:`gearmodel.fmu_build.build_fmu`: ``native`` (C, from
-    :mod:`gearmodel.fmu_native`), ``pythonfmu`` or ``auto`` (native where a C compiler is
-    found). Both have the variables of :mod:`gearmodel.fmu_contract` and agree bit for bit.
-    """
-    if fmu_build.resolve_backend(backend) == "native":
-        from gearmodel.fmu_native import build_component_fmu as build_native
-        return {model: build_native(model, out_dir) for model in COMPONENTS}
-    return {model: build_component_fmu(model, out_dir) for model in COMPONENTS}
-
-
-# ============================================================================ assemblies
-def _check_name(what, name):
-    if not (isinstance(name, str) and name.isidentifier()):
-        raise ValueError(f"{what}={name!r} must be an identifier (letters, digits, underscores)")
-
-
-@dataclass(frozen=True)
-class Instance:
-    """One FMU instance of an assembly: ``name``, the ``.fmu`` path and start values
-    (``{variable: value}``, SI units, set before initialization)."""
-
-    name: str
-    fmu: str
-    start: dict = field(default_factory=dict)
-
-    def __post_init__(self):
-        _check_name("instance name", self.name)
-        object.__setattr__(self, "fmu", str(self.fmu))
-        object.__setattr__(self, "start", {str(k): float(v) for k, v in dict(self.start).items()})
-        for key, value in self.start.items():
-            if not math.isfinite(value):
-                raise ValueError(f"start value {self.name}.{key}={value!r} must be finite")
-
-
-@dataclass(frozen=True)
-class Assembly:
-    """FMU instances and connections ``(source 'inst.output', target 'inst.input')``.
-
-    Every input is the target of at most one connection. No instance name may be the
-    prefix of another (``fmpy.ssp`` assigns parameters by name prefix).
-    """
-
-    instances: tuple
-    connections: tuple
-    name: str = "assembly"
-
-    def __post_init__(self):
-        object.__setattr__(self, "instances", tuple(self.instances))
-        object.__setattr__(self, "connections", tuple((str(a), str(b)) for a, b in self.connections))
-        _check_name("assembly name", self.name)
-        names = [i.name for i in self.instances]
-        if len(set(names)) != len(names):
-            raise ValueError(f"instance names {names} are not unique")
-        for a in names:
-            for b in names:
-                if a != b and b.startswith(a):
-                    raise ValueError(f"instance name {a!r} is a prefix of {b!r} (not allowed, see Assembly)")
-        targets = set()
-        for src, dst in self.connections:
-            for end in (src, dst):
-                inst, _, var = end.partition(".")
-                if inst not in names or not var:
-                    raise ValueError(f"connection end {end!r} must be 'instance.variable' of a known instance")
-            if dst in targets:
-                raise ValueError(f"input {dst!r} is the target of more than one connection")
-            targets.add(dst)
-
-    def instance(self, name) -> Instance:
-        return next(i for i in self.instances if i.name == name)
-
-
-class _Log(list):
-    """The FMUs' log lines ("instance: message"), and the instances that logged an error."""
-
-    def __init__(self):
-        super().__init__()
-        self.errors = []
-
-
-def _callbacks(messages):
-    from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-
-    def log(env, name, status, category, message):
-        messages.append(f"{name.decode(errors='replace')}: {message.decode(errors='replace')}")
-        if status >= 3:   # fmi2Error or fmi2Fatal: remembered per instance (see _Instances)
-            messages.errors.append(name.decode(errors="replace"))
-
-    cb = fmi2CallbackFunctions()
-    cb.logger = fmi2CallbackLoggerTYPE(log)
-    cb.allocateMemory = defaultCallbacks.allocateMemory
-    cb.freeMemory = defaultCallbacks.freeMemory
-    return cb
-
-
-class _Instances:
-    """The instantiated FMUs of an assembly (context manager: frees them and their files)."""
-
-    def __init__(self, assembly: Assembly, start_time: float):
-        from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave
-
-        self.messages = _Log()
-        self._callbacks = _callbacks(self.messages)
-        self._tmp = tempfile.mkdtemp(prefix="gm_master_")
-        self.slaves, self.vr, self.outputs, self.inputs = {}, {}, {}, {}
-        unzipped = {}
-        try:
-            for inst in assembly.instances:
-                if inst.fmu not in unzipped:
-                    md = read_model_description(inst.fmu)
-                    unzipped[inst.fmu] = (md, extract(inst.fmu, unzipdir=os.path.join(self._tmp, inst.name)))
-                md, unzip = unzipped[inst.fmu]
-                variables = {v.name: v for v in md.modelVariables}
-                for key in inst.start:
-                    if key not in variables or variables[key].causality not in ("parameter", "input"):
-                        raise ValueError(f"start value {inst.name}.{key}: {Path(inst.fmu).name} has no "
-                                         "parameter or input of that name")
-                self.vr[inst.name] = {n: v.valueReference for n, v in variables.items()}
-                self.outputs[inst.name] = [n for n, v in variables.items() if v.causality == "output"]
-                self.inputs[inst.name] = [n for n, v in variables.items() if v.causality == "input"]
-                slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
-                slave.instantiate(callbacks=self._callbacks, loggingOn=True)
-                self.slaves[inst.name] = slave
-                slave.setupExperiment(startTime=start_time)
-                if inst.start:
-                    slave.setReal([self.vr[inst.name][k] for k in inst.start], list(inst.start.values()))
-                slave.enterInitializationMode()
-            for src, dst in assembly.connections:
-                for end, kinds in ((src, self.outputs), (dst, self.inputs)):
-                    inst, _, var = end.partition(".")
-                    if var not in kinds[inst]:
-                        raise ValueError(f"connection end {end!r}: {inst} has no "
-                                         f"{'output' if kinds is self.outputs else 'input'} {var!r}")
-            from fmpy.fmi1 import FMICallException
-            for name, slave in self.slaves.items():
-                try:
-                    slave.exitInitializationMode()
-                except FMICallException as exc:   # a native FMU refuses invalid parameters here
-                    why = self.messages[-1] if self.messages else "no message"
-                    raise RuntimeError(f"instance {name}: fmi2ExitInitializationMode failed ({exc}): {why}") from None
-                if name in self.messages.errors:    # a pythonfmu FMU can only log it (it returns OK)
-                    why = next(m for m in reversed(self.messages) if m.startswith(f"{name}: "))
-                    raise RuntimeError(f"instance {name}: initialization failed: {why}")
-        except Exception:
-            self.close()
-            raise
-
-    def get(self, name, variables):
-        return self.slaves[name].getReal([self.vr[name][v] for v in variables])
-
-    def set(self, name, variables, values):
-        if variables:
-            self.slaves[name].setReal([self.vr[name][v] for v in variables], list(values))
-
-    def step(self, name, t, h):
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            self.slaves[name].doStep(currentCommunicationPoint=t, communicationStepSize=h)
-        except FMICallException as exc:
-            why = self.messages[-1] if self.messages else "no message"
-            raise RuntimeError(f"instance {name}: fmi2DoStep at t={t!r} s failed ({exc}): {why}") from None
-
-    def close(self):
-        for slave in self.slaves.values():
-            # separately: an instance in the error state refuses fmi2Terminate (FMI 2.0) but
-            # must still be freed
-            for call in (slave.terminate, slave.freeInstance):
-                try:
-                    call()
-                except Exception:  # noqa: BLE001 - best effort clean-up
-                    pass
-        self.slaves = {}
-        shutil.rmtree(self._tmp, ignore_errors=True)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-
-#: How the master sets the connected inputs for the first step (module docstring).
-INITIAL_INPUTS = ("outputs", "zero")
-
-
-def simulate(assembly: Assembly, stop_time: float, step: float, start_time: float = 0.0,
-             coupling: str = "jacobi", initial_inputs: str = "outputs", record=None,
-             progress: bool = False) -> np.ndarray:
-    """Run ``assembly`` from ``start_time`` to ``stop_time`` [s] with the fixed
-    communication step ``step`` [s] (coupling order: module docstring).
-
-    Returns a structured array with ``time`` [s] and one column ``'inst.var'`` per recorded
-    output (default: every output of every instance), one row per communication point
-    t_0 ... t_N, N = round((stop_time - start_time) / step).
-    """
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"step={step!r} s must be finite and > 0")
-    if not (math.isfinite(stop_time) and stop_time > start_time):
-        raise ValueError(f"stop_time={stop_time!r} s must be finite and > start_time={start_time!r} s")
-    if coupling not in ("jacobi", "gauss-seidel"):
-        raise ValueError(f"coupling={coupling!r}; allowed: jacobi, gauss-seidel")
-    if initial_inputs not in INITIAL_INPUTS:
-        raise ValueError(f"initial_inputs={initial_inputs!r}; allowed: {', '.join(INITIAL_INPUTS)}")
-    n_steps = int(round((stop_time - start_time) / step))
-    order = [i.name for i in assembly.instances]
-    feeds = {n: [(s, d.partition(".")[2]) for s, d in assembly.connections if d.partition(".")[0] == n]
-             for n in order}
-    sources = {n: sorted({s.partition(".")[2] for s, _ in assembly.connections if s.partition(".")[0] == n})
-               for n in order}
-
-    def propagate(fmus, values):
-        """Copy outputs to inputs until the outputs no longer change (direct feedthrough)."""
-        def read_all():
-            for name in order:
-                values.update({f"{name}.{v}": x for v, x in zip(sources[name], fmus.get(name, sources[name]))})
-
-        read_all()
-        for _ in range(len(order) + 1):
-            for name in order:
-                if feeds[name]:
-                    fmus.set(name, [v for _, v in feeds[name]], [values[s] for s, _ in feeds[name]])
-            before = dict(values)
-            read_all()
-            if values == before:
-                break
-
-    with _Instances(assembly, start_time) as fmus:
-        columns = list(record) if record is not None else [f"{n}.{v}" for n in order for v in fmus.outputs[n]]
-        for col in columns:
-            inst, _, var = col.partition(".")
-            if inst not in fmus.outputs or var not in fmus.outputs[inst]:
-                raise ValueError(f"record {col!r} is not an output of the assembly")
-        # what to read from each instance after its step: recorded and connected outputs
-        needed = {n: sorted({c.partition(".")[2] for c in columns if c.partition(".")[0] == n}
-                            | {s.partition(".")[2] for s, _ in assembly.connections if s.partition(".")[0] == n})
-                  for n in order}
-        values = {}
-
-        def read(name):
-            values.update({f"{name}.{v}": x for v, x in zip(needed[name], fmus.get(name, needed[name]))})
-
-        def write(name, zero=False):
-            if feeds[name]:
-                fmus.set(name, [v for _, v in feeds[name]], [0.0 if zero else values[s] for s, _ in feeds[name]])
-
-        for name in order:
-            read(name)
-        if initial_inputs == "zero":
-            for name in order:
-                write(name, zero=True)
-        else:
-            propagate(fmus, values)
-            for name in order:
-                read(name)
-        rows = np.empty((n_steps + 1, len(columns) + 1))
-        rows[0] = [start_time] + [values[c] for c in columns]
-        bar = _progress(n_steps, progress, f"co-simulation of {assembly.name}")
-        try:
-            for k in range(n_steps):
-                t = start_time + k * step
-                if coupling == "jacobi":
-                    for name in order:
-                        fmus.step(name, t, step)
-                    for name in order:
-                        read(name)
-                    for name in order:
-                        write(name)
-                else:
-                    for name in order:
-                        write(name)
-                        fmus.step(name, t, step)
-                        read(name)
-                rows[k + 1, 0] = start_time + (k + 1) * step
-                rows[k + 1, 1:] = [values[c] for c in columns]
-                if bar is not None and (k + 1) % 100 == 0:
-                    bar.update(100)
-        finally:
-            if bar is not None:
-                bar.close()
-    return _structured(["time"] + columns, rows)
-
-
-def _structured(names, rows) -> np.ndarray:
-    out = np.empty(rows.shape[0], dtype=[(n, float) for n in names])
-    for i, n in enumerate(names):
-        out[n] = rows[:, i]
-    return out
-
-
-def _progress(total, enabled, desc):
-    if not enabled:
-        return None
-    try:
-        from tqdm import tqdm
-    except ImportError:  # pragma: no cover - tqdm is in the plots/test extras
-        return None
-    return tqdm(total=total, desc=desc, unit="step", mininterval=0.5)
+from gearmodel import fmu_build
+# re-exported, so that ``gearmodel.drivetrain.X`` keeps working for the names that moved
+from gearmodel.components import (COMMON_SOURCE, COMPONENT_DIR, COMPONENTS,  # noqa: F401
+                                  build_component_fmu, build_component_fmus)
+from gearmodel.cosim import INITIAL_INPUTS, Assembly, Instance, initial_outputs, simulate  # noqa: F401
 
 
 # ============================================================================ the gear FMU, via the library
@@ -484,14 +87,6 @@ def gear_info(fmu, parameters=None) -> GearInfo:
         kwargs["omega1"] = start["omega1_start"]
     model = dynamics.prepare(table, dynamics.DynamicParameters(**kwargs))
     return GearInfo(str(fmu), start, model, model.rb2 / model.rb1)
-
-
-def initial_outputs(fmu, start: dict) -> dict:
-    """Outputs of an FMU right after initialization with the start values ``start``."""
-    inst = Instance("probe", fmu, start)
-    with _Instances(Assembly((inst,), (), name="probe"), 0.0) as fmus:
-        names = fmus.outputs["probe"]
-        return dict(zip(names, fmus.get("probe", names)))
 
 
 # ============================================================================ drivetrain parameters
@@ -584,7 +179,7 @@ class DrivetrainParameters:
     :meth:`operating_point`). ``gear`` holds start values of the gear FMU's parameters
     (e.g. ``{"mu": 0.05}``). ``step`` is the communication step [s]. Shaft defaults: an
     elastic coupling on the motor side (2e4 N m/rad, 10 N m s/rad) and a stiffer output
-    shaft (2e5 N m/rad, 100 N m s/rad); both satisfy d >= 2 k h (module docstring). The
+    shaft (2e5 N m/rad, 100 N m s/rad); both satisfy d >= 2 k h (:mod:`gearmodel.cosim`). The
     assemblies also require step * f_max <= :data:`MAX_STEP_FREQUENCY` for every gear FMU
     (f_max its highest natural frequency): the pinion's speed, an input of the shaft, carries
     the mesh mode, and a damper torque fed back one step late excites it.

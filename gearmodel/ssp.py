@@ -1,6 +1,6 @@
 """SSP (System Structure and Parameterization 1.0) archives of FMU assemblies, and two runners.
 
-:func:`write_ssp` writes an :class:`gearmodel.drivetrain.Assembly` as an ``.ssp`` archive:
+:func:`write_ssp` writes an :class:`gearmodel.cosim.Assembly` as an ``.ssp`` archive:
 ``SystemStructure.ssd`` (components, their connectors with units, connections, the unit
 definitions, the default experiment) and the FMUs under ``resources/``. Every instance's
 start values are an inline parameter set (``ssd:ParameterBindings/ssd:ParameterValues/
@@ -17,7 +17,7 @@ Two independent importers run the archive:
   ``component.variable``. :func:`run_fmpy` therefore reads the bindings with fmpy's own
   ``read_ssd`` and passes them as that argument. Its connector values start at 0.0, so
   every connected input is 0 during the first step (the FMUs' initial outputs are never
-  transferred); ``gearmodel.drivetrain.simulate(..., initial_inputs="zero")`` reproduces
+  transferred); ``gearmodel.cosim.simulate(..., initial_inputs="zero")`` reproduces
   this. Its result rows carry the time at the *start* of each step with the values at its
   end; :func:`run_fmpy` returns them at the end time. It accumulates ``time += step``, so
   the stop time is passed half a step early to get exactly N steps.
@@ -39,7 +39,7 @@ from xml.etree.ElementTree import Element, SubElement, tostring
 
 import numpy as np
 
-from gearmodel.drivetrain import Assembly, _structured
+from gearmodel.cosim import Assembly, structured_result
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -167,7 +167,7 @@ def run_fmpy(ssp, stop_time: float, step: float) -> np.ndarray:
                        parameter_set=pset)
     names = [nm for nm in res.dtype.names if nm != "time"]
     rows = np.column_stack([np.arange(1, len(res) + 1) * step] + [res[nm] for nm in names])
-    return _structured(["time"] + names, rows)
+    return structured_result(["time"] + names, rows)
 
 
 def run_libcosim(ssp, stop_time: float, step: float, record=None) -> np.ndarray:
@@ -218,4 +218,4 @@ def run_libcosim(ssp, stop_time: float, step: float, record=None) -> np.ndarray:
             for c, v in zip(cols, vals):
                 rows[k, pos[c]] = v
     del execution
-    return _structured(["time"] + columns, rows)
+    return structured_result(["time"] + columns, rows)
