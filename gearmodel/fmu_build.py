@@ -7,14 +7,20 @@
 Runtime isolation
 -----------------
 pythonfmu runs every FMU in the host's one Python interpreter, with one
-``sys.modules``. The build therefore copies the runtime modules (``mesh_table.py``,
-``dynamics.py``; numpy-only at import) into the FMU's resources as the package
-``gearmodel_rt_<hash>`` and the slave as the module ``helicalgearpair_<hash>``, where
-``<hash>`` is the build hash (table content, code, defaults). Absolute imports of
-``gearmodel`` in the copies are rewritten to relative ones, and the build refuses a
-module-level import of anything but the standard library, numpy and the bundle. Two
-FMUs of different gear sets or code versions thus never share a module, and an
-installed ``gearmodel`` is never imported by the FMU.
+``sys.modules``. The build therefore copies the runtime modules (RUNTIME_MODULES:
+``mesh_table.py``, ``fmu_contract.py`` and the runtime part of the ``dynamics`` package;
+numpy-only at import) into the FMU's resources as the package ``gearmodel_rt_<hash>``
+and the slave as the module ``helicalgearpair_<hash>``, where ``<hash>`` is the build
+hash (table content, code, defaults). Absolute imports of ``gearmodel`` in the copies
+are rewritten to relative ones (relative imports inside a subpackage stay as they are),
+and the build refuses a module-level import of anything but the standard library, numpy
+and the bundle. Of ``gearmodel.dynamics`` the bundle holds parameters, propagator,
+mesh_law, stepper and statics, with the package's ``__init__.py`` less its imports of
+the other submodules (:func:`bundle_package_init`): ``dynamics/analysis.py`` (scipy
+reference, modal analysis, energy balance) is neither bundled nor part of the code hash,
+so editing it leaves every FMU's GUID unchanged. Two FMUs of different gear sets or code
+versions thus never share a module, and an installed ``gearmodel`` is never imported by
+the FMU.
 
 Configuration file
 ------------------
@@ -68,8 +74,11 @@ SLAVE_SOURCE = fmu_source("helical_gear_pair.py")
 #: What every gearmodel slave shares (units, robust access), bundled beside the slave.
 ROBUST_SOURCE = fmu_source("fmi_robust.py")
 MODEL_NAME = "HelicalGearPair"
-#: Modules bundled into the FMU (numpy-only at import), by their name in the bundle.
-RUNTIME_MODULES = ("mesh_table", "dynamics", "fmu_contract")
+#: Modules bundled into the FMU (numpy-only at import), by their dotted name in the bundle
+#: (= in gearmodel). ``dynamics`` is a package: its ``__init__.py`` goes in less the imports
+#: of submodules not listed here (``dynamics.analysis``), see :func:`bundle_package_init`.
+RUNTIME_MODULES = ("mesh_table", "fmu_contract", "dynamics", "dynamics.parameters", "dynamics.propagator",
+                   "dynamics.mesh_law", "dynamics.stepper", "dynamics.statics")
 BUILD_INFO_FILE = "gearpair_build.json"
 TABLE_FILE = "mesh_table.npz"
 DEFAULT_EXPERIMENT = MappingProxyType({"start_time": 0.0, "stop_time": 0.1, "step_size": 1e-3})
@@ -344,10 +353,89 @@ def _is_stdlib(name: str) -> bool:
     return name.split(".")[0] in sys.stdlib_module_names
 
 
+def _is_package(name: str, modules=RUNTIME_MODULES) -> bool:
+    """True if the bundled module ``name`` is a package (other modules lie inside it)."""
+    return any(m.startswith(name + ".") for m in modules)
+
+
+def _module_file(root: Path, parts, package: bool) -> Path:
+    """The file of the module ``parts`` (dotted name split) below ``root``."""
+    parts = list(parts)
+    return root.joinpath(*parts, "__init__.py") if package else root.joinpath(*parts[:-1], parts[-1] + ".py")
+
+
+def _display_name(name: str, package: bool) -> str:
+    return name.replace(".", "/") + ("/__init__.py" if package else ".py")
+
+
+def runtime_source_files(runtime_sources: dict | None = None) -> dict:
+    """``{name: source file}`` of RUNTIME_MODULES: this package's files, or those of
+    ``runtime_sources``, a dict keyed by RUNTIME_MODULES names whose values are files, or
+    for a package (``dynamics``) its ``__init__.py`` or its directory (then every bundled
+    module of the package is read from there; an explicit ``dynamics.<module>`` key wins)."""
+    given = {name: Path(path) for name, path in (runtime_sources or {}).items()}
+    unknown = sorted(set(given) - set(RUNTIME_MODULES))
+    if unknown:
+        raise ValueError(f"runtime_sources: {', '.join(map(repr, unknown))} not bundled into the FMU; "
+                         f"the bundled modules are {', '.join(RUNTIME_MODULES)}")
+    root = Path(gearmodel.__file__).resolve().parent
+    files = {name: _module_file(root, name.split("."), _is_package(name)) for name in RUNTIME_MODULES}
+    for name, path in sorted(given.items(), key=lambda item: item[0].count(".")):   # packages first
+        if path.is_dir():
+            if not _is_package(name):
+                raise ValueError(f"runtime_sources[{name!r}]={str(path)!r}: a directory is accepted for a "
+                                 "package only")
+            depth = name.count(".") + 1
+            for sub in RUNTIME_MODULES:
+                if sub == name or sub.startswith(name + "."):
+                    files[sub] = _module_file(path, sub.split(".")[depth:], _is_package(sub))
+        else:
+            files[name] = path
+    return files
+
+
+def bundle_package_init(source: str, name: str, bundled=RUNTIME_MODULES) -> str:
+    """The ``__init__.py`` of package ``name`` for the bundle: ``source`` less its top-level
+    imports from submodules that are not bundled (each replaced by a comment line naming
+    it); everything else verbatim. A statement importing from a bundled and an unbundled
+    submodule at once, or sharing its lines with other code, is refused."""
+    tree = ast.parse(source, filename=_display_name(name, True))
+    lines = source.splitlines(keepends=True)
+    drop = []
+    for node in tree.body:
+        if not (isinstance(node, ast.ImportFrom) and node.level == 1):
+            continue
+        targets = [f"{name}.{node.module}"] if node.module else [f"{name}.{a.name}" for a in node.names]
+        missing = [t for t in targets if t not in bundled]
+        if not missing:
+            continue
+        where = f"{_display_name(name, True)} line {node.lineno}"
+        if len(missing) != len(targets):
+            raise ValueError(f"{where}: split the import of bundled and unbundled submodules")
+        first, last = lines[node.lineno - 1], lines[node.end_lineno - 1]
+        if first[:node.col_offset].strip() or last[node.end_col_offset:].split("#", 1)[0].strip():
+            raise ValueError(f"{where}: the import of an unbundled submodule must stand on lines of its own")
+        drop.append((node, missing))
+    for node, missing in reversed(drop):
+        note = f"# (not bundled into the FMU: the import from {', '.join(m[len(name) + 1:] for m in missing)})\n"
+        lines[node.lineno - 1:node.end_lineno] = [note]
+    return "".join(lines)
+
+
 def bundle_source(source: str, name: str, bundled=RUNTIME_MODULES, allowed=("numpy",)) -> str:
     """Rewrite ``gearmodel`` imports of module ``name`` to bundle-relative imports and check
-    that its module-level imports are the standard library, ``allowed`` or the bundle only."""
-    tree = ast.parse(source, filename=name)
+    that its module-level imports are the standard library, ``allowed`` or the bundle only.
+
+    ``name`` is the module's dotted name in the bundle (``dynamics.stepper``); a name with
+    modules inside it in ``bundled`` is a package (``source`` is its ``__init__.py``).
+    Relative imports stay as they are and are resolved against the module's position for
+    the check; ``gearmodel.x.y`` becomes ``x.y`` relative to the bundle's root.
+    """
+    package = _is_package(name, bundled)
+    where = _display_name(name, package)
+    pkg_parts = name.split(".") if package else name.split(".")[:-1]   # the package __package__ names
+    root_level = len(pkg_parts) + 1                                    # dots from here to the bundle root
+    tree = ast.parse(source, filename=where)
     module_level = set()
     for node in tree.body:
         for sub in ast.walk(node):
@@ -357,44 +445,50 @@ def bundle_source(source: str, name: str, bundled=RUNTIME_MODULES, allowed=("num
                 module_level.add(id(sub))
     edits = []
     for node in ast.walk(tree):
+        targets = []      # the bundle modules a module-level import needs (dotted, from the root)
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
             if any(n == "gearmodel" for n in names):
-                raise ValueError(f"{name}.py: 'import gearmodel' cannot be bundled; import its modules")
+                raise ValueError(f"{where}: 'import gearmodel' cannot be bundled; import its modules")
             if any(n.startswith("gearmodel.") for n in names):
                 if len(names) != 1:
-                    raise ValueError(f"{name}.py line {node.lineno}: split the gearmodel import")
+                    raise ValueError(f"{where} line {node.lineno}: split the gearmodel import")
                 alias = node.names[0]
-                new = ast.ImportFrom(module=None, names=[ast.alias(alias.name.split(".", 1)[1],
-                                                                     alias.asname)], level=1)
+                rest = alias.name.split(".")[1:]
+                new = ast.ImportFrom(module=".".join(rest[:-1]) or None,
+                                     names=[ast.alias(rest[-1], alias.asname)], level=root_level)
                 edits.append((node, new))
-                target = alias.name.split(".", 1)[1].split(".")[0]
+                targets = [".".join(rest)]
             else:
-                target = None
                 for n in names:
                     if id(node) in module_level and not (_is_stdlib(n) or n.split(".")[0] in allowed):
-                        raise ValueError(f"{name}.py line {node.lineno}: module-level import of {n!r} "
+                        raise ValueError(f"{where} line {node.lineno}: module-level import of {n!r} "
                                          "(the FMU runtime may import only the standard library and numpy)")
         elif isinstance(node, ast.ImportFrom):
             mod = node.module or ""
             if node.level == 0 and (mod == "gearmodel" or mod.startswith("gearmodel.")):
                 rest = mod[len("gearmodel."):] if mod != "gearmodel" else None
-                edits.append((node, ast.ImportFrom(module=rest, names=node.names, level=1)))
-                target = rest.split(".")[0] if rest else None
-                level = 1
+                edits.append((node, ast.ImportFrom(module=rest, names=node.names, level=root_level)))
+                base = []
+            elif node.level:
+                if node.level - 1 > len(pkg_parts):
+                    raise ValueError(f"{where} line {node.lineno}: relative import beyond the bundle's root")
+                base = pkg_parts[:len(pkg_parts) - (node.level - 1)]
+                rest = mod or None
             else:
-                target = mod.split(".")[0] if node.level else None
-                level = node.level
-                if level == 0 and id(node) in module_level and not (
+                rest = base = None
+                if id(node) in module_level and not (
                         _is_stdlib(mod) or mod.split(".")[0] in allowed or mod == "__future__"):
-                    raise ValueError(f"{name}.py line {node.lineno}: module-level import from {mod!r} "
+                    raise ValueError(f"{where} line {node.lineno}: module-level import from {mod!r} "
                                      "(the FMU runtime may import only the standard library and numpy)")
-            if id(node) in module_level and level:
-                imported = [target] if target else [a.name for a in node.names]
-                for t in imported:
-                    if t not in bundled:
-                        raise ValueError(f"{name}.py line {node.lineno}: module-level import of "
-                                         f"gearmodel.{t}, which is not bundled into the FMU")
+            if base is not None:
+                targets = ([".".join(base + rest.split("."))] if rest
+                           else [".".join(base + [a.name]) for a in node.names])
+        if id(node) in module_level:
+            for t in targets:
+                if t not in bundled:
+                    raise ValueError(f"{where} line {node.lineno}: module-level import of "
+                                     f"gearmodel.{t}, which is not bundled into the FMU")
     lines = source.splitlines(keepends=True)
     for node, new in sorted(edits, key=lambda e: (e[0].lineno, e[0].col_offset), reverse=True):
         if node.lineno != node.end_lineno:
@@ -407,8 +501,32 @@ def bundle_source(source: str, name: str, bundled=RUNTIME_MODULES, allowed=("num
     return "".join(lines)
 
 
+def bundle_runtime(runtime_sources: dict | None = None) -> dict:
+    """``{name: bundled source}`` of RUNTIME_MODULES (see :func:`runtime_source_files`):
+    each module through :func:`bundle_source`, a package's ``__init__.py`` through
+    :func:`bundle_package_init` first. Only these texts enter the FMU's code hash."""
+    out = {}
+    for name, path in runtime_source_files(runtime_sources).items():
+        text = path.read_text(encoding="utf-8")
+        if _is_package(name):
+            text = bundle_package_init(text, name)
+        out[name] = bundle_source(text, name)
+    return out
+
+
+def write_bundle(pkg_dir: Path, modules: dict) -> None:
+    """Write ``{dotted name: text}`` into the package directory ``pkg_dir`` (subpackages as
+    directories; the caller writes ``pkg_dir/__init__.py``)."""
+    names = tuple(modules)
+    for name, text in modules.items():
+        path = _module_file(pkg_dir, name.split("."), _is_package(name, names))
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(text, encoding="utf-8")
+
+
 def _load_bundle(pkg_dir: Path, package: str):
-    """Import the bundled package from ``pkg_dir`` under ``package`` (for defaults at build time)."""
+    """Import the bundled package from ``pkg_dir`` under ``package`` (for defaults at build time):
+    its ``mesh_table`` module and ``dynamics`` package."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location(package, pkg_dir / "__init__.py",
@@ -514,8 +632,10 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     out_dir : directory of the FMU (created if needed).
     cache_dir : mesh-table cache, default :func:`default_cache_dir`.
     table : a precomputed table to bundle instead of building/caching one.
-    runtime_sources : ``{"mesh_table": path, "dynamics": path}`` to bundle other versions
-        of the runtime modules (default: this package's).
+    runtime_sources : ``{name: path}`` to bundle other versions of the runtime modules
+        (default: this package's), keyed by RUNTIME_MODULES names: ``"mesh_table"``,
+        ``"dynamics.mesh_law"``, ... a file each; ``"dynamics"`` the package's ``__init__.py``
+        or its directory (see :func:`runtime_source_files`).
     """
     if resolve_backend(backend) == "native":
         if runtime_sources:
@@ -532,10 +652,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     elif table.gear and GearPair.from_dict(table.gear) != gear:
         raise ValueError("the given table was built for another gear set than the configuration's")
 
-    sources = {name: Path(importlib.import_module(f"gearmodel.{name}").__file__) for name in RUNTIME_MODULES
-               if name not in (runtime_sources or {})}
-    sources.update({k: Path(v) for k, v in (runtime_sources or {}).items()})
-    bundled = {name: bundle_source(sources[name].read_text(encoding="utf-8"), name) for name in RUNTIME_MODULES}
+    bundled = bundle_runtime(runtime_sources)
     robust_source = bundle_source(ROBUST_SOURCE.read_text(encoding="utf-8"), "fmi_robust", bundled=(),
                                   allowed=("pythonfmu",))
     slave_source = bundle_source(SLAVE_SOURCE.read_text(encoding="utf-8"), "slave",
@@ -556,8 +673,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         probe = f"gearmodel_rt_probe_{code_hash[:12]}"
         probe_dir = stage / "probe" / probe
         probe_dir.mkdir(parents=True)
-        for name, text in bundled.items():
-            (probe_dir / f"{name}.py").write_text(text, encoding="utf-8")
+        write_bundle(probe_dir, bundled)
         (probe_dir / "__init__.py").write_text('"""Build-time probe of the FMU runtime."""\n')
         save_table(table, stage / "probe" / TABLE_FILE)
         try:
@@ -593,8 +709,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         res = stage  # the entry script and the package side by side, as in resources/
         pkg_dir = res / package
         pkg_dir.mkdir(parents=True)
-        for name, text in {**bundled, "fmi_robust": robust_source, "slave": slave_source}.items():
-            (pkg_dir / f"{name}.py").write_text(text, encoding="utf-8")
+        write_bundle(pkg_dir, {**bundled, "fmi_robust": robust_source, "slave": slave_source})
         (pkg_dir / "__init__.py").write_text(
             f'"""gearmodel {gearmodel.__version__} runtime of the HelicalGearPair FMU, build {tag}."""\n',
             encoding="utf-8")

@@ -1,6 +1,7 @@
-"""Command line and examples: bad input ends with exit code 2 and one line naming the
-parameter, the value and the allowed range; work is bounded before anything is allocated;
-outputs and messages (issue 11)."""
+"""Command lines (``gearmodel``, ``python -m gearmodel.simulation``, ``build_fmu.py``) and
+examples: bad input ends with exit code 2 and one line naming the parameter, the value and
+the allowed range; work is bounded before anything is allocated; outputs and messages
+(issue 11). The ``sweep`` command is tested with the sweep (tests/test_sweep.py)."""
 import io
 import json
 import math
@@ -12,10 +13,9 @@ import numpy as np
 import pytest
 
 from gearmodel import cli
-from gearmodel import dynamics as dy
 from gearmodel.geometry import GearPair
 from gearmodel.load_sharing import MeshOptions
-from gearmodel.mesh_table import mesh_stiffness_table, save_table
+from gearmodel.mesh_table import load_table, mesh_stiffness_table, save_table
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -111,22 +111,11 @@ def test_run_refuses_too_many_steps_before_any_work(capsys, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
-def test_simulate_refuses_results_outside_the_model(small_table):
-    """A load torque driving the gear ahead of the pinion separates the flanks without
-    bound: a DTE beyond 0.1 of the module is refused, not reported."""
-    from gearmodel.mesh_table import load_table
-    from gearmodel.simulation import simulate
-    table = load_table(small_table)
-    with pytest.raises(ValueError, match=r"dynamic transmission error reached .* µm, more than 0.1 of the "
-                                         r"normal module \(450 µm\)"):
-        simulate(table, dy.DynamicParameters(), duration=0.03, T2=-5e4, load="torque")
-
-
 # ---------------------------------------------------------------------------- 2. mu = 0
-def test_report_at_mu_zero_exits_0_with_a_full_comparison(capsys, tmp_path):
+def test_report_at_mu_zero_exits_0(capsys, tmp_path):
+    # the comparison.md written at mu = 0: tests/test_report.py::test_report_at_mu_zero_is_complete
     code, out, err = _run(capsys, "report", "--mu", "0", "--out", str(tmp_path), "--phases", "16", "--slices", "8")
     assert code == 0, err
-    assert (tmp_path / "comparison.md").stat().st_size > 1000
     assert "at μ = 0 " in out
 
 
@@ -208,42 +197,7 @@ def test_fmu_example_without_an_fmu_says_how_to_build_it(tmp_path):
     assert len(lines) == 1 and "gearmodel build-fmu" in lines[0] and "Traceback" not in r.stderr
 
 
-# ---------------------------------------------------------------------------- 6. output step, plots
-def test_default_output_step_resolves_the_highest_mode(small_table):
-    from gearmodel.mesh_table import load_table
-    from gearmodel.simulation import default_dt_out
-    pm = dy.prepare(load_table(small_table), dy.DynamicParameters())
-    t_mesh = pm.pitch / pm.params.omega1
-    dt = default_dt_out(pm, pm.params.omega1)
-    f_top = float(np.max(dy.natural_frequencies(pm)))
-    assert dt == pytest.approx(t_mesh / 128, rel=1e-12)        # the paper case
-    assert 1.0 / (dt * f_top) >= 4.0                            # >= 4 samples per period of the 2.58 kHz mode
-    assert 16 / t_mesh < 0.5 / dt / 2                           # the 16th mesh harmonic far from Nyquist
-    # any speed: a power-of-two fraction of the mesh cycle, >= 32 of them, >= 4 samples per mode period
-    for omega in (1.0, 31.56, 300.0):
-        n = pm.pitch / omega / default_dt_out(pm, omega)
-        assert n >= 32 and n == 2 ** round(math.log2(n)) and default_dt_out(pm, omega) * f_top <= 0.25
-
-
-def test_spectra_plot_has_the_force_spectrum_and_distinct_styles(small_table, tmp_path, monkeypatch):
-    from gearmodel import simulation
-    from gearmodel.mesh_table import load_table
-    res = simulation.simulate(load_table(small_table), dy.DynamicParameters(), duration=0.05)
-    figures = []
-    monkeypatch.setattr(simulation, "_save", lambda fig, path, dpi: figures.append(fig))
-    plt = simulation._pyplot()
-    monkeypatch.setattr(plt, "close", lambda fig: None)  # keep the figure alive for the checks
-    simulation.plot_spectra(res, tmp_path / "spectra.png")
-    fig = figures[0]
-    labels = [ax.get_ylabel() for ax in fig.axes]
-    assert labels == ["displacement amplitude [nm]", "DTE amplitude [µm]", "force amplitude [N]"]
-    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")}
-    assert lines["y1"].get_linestyle() != lines["y2"].get_linestyle()
-    assert lines["z1"].get_linestyle() != lines["z2"].get_linestyle()
-    assert "μ = 0.05" in fig.axes[0].get_title()
-
-
-# ---------------------------------------------------------------------------- 7. drivetrain example
+# ---------------------------------------------------------------------------- 6. drivetrain example
 def _drivetrain_example():
     import importlib.util
     spec = importlib.util.spec_from_file_location("drivetrain_example", REPO / "examples" / "drivetrain.py")
@@ -267,3 +221,92 @@ def test_drivetrain_example_progress_is_a_bar_only_on_a_terminal():
     assert seen == [False, True]
     lines = log.getvalue().splitlines()
     assert len(lines) >= 2 and all(line.startswith("master loop: running, ") for line in lines)
+
+
+# ---------------------------------------------------------------------------- 7. table, report, simulate
+def test_table_writes_a_loadable_file(capsys, tmp_path):
+    out = tmp_path / "t.npz"
+    code, _, err = _run(capsys, "table", "--out", str(out), "--phases", "32", "--slices", "16")
+    assert code == 0, err
+    table = load_table(out)
+    assert table.n_phase == 32 and table.options["n_slices"] == 16
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("table", "--out", "x.npz", "--torque", "-3"), "torque=-3 is outside the allowed range (0, inf) N m"),
+    (("table", "--out", "x.npz", "--phases", "4"), "phases=4 is outside the allowed range [16, 100000]"),
+    (("table", "--out", "x.npz", "--slices", "many"), "slices='many' is not an integer"),
+    (("table", "--out", "x.npz", "--foundation", "fem"), "invalid choice: 'fem'"),
+    (("report", "--out", "d", "--mu", "0.7"), "mu=0.7 is outside the allowed range [0, 0.5]"),
+    (("table",), "the following arguments are required: --out"),
+    (("table", "--out", "/nonexistent/dir/x.npz", "--phases", "16"), "No such file or directory"),
+])
+def test_bad_arguments_exit_2_with_one_line(capsys, tmp_path, monkeypatch, args, fragment):
+    monkeypatch.chdir(tmp_path)
+    assert fragment in _one_line_error(capsys, *args)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_report_with_the_iso14179_friction_model(tmp_path):
+    # The CLI evaluates ISO/TR 14179-2 at the operating point and reports with that mu
+    # (tests/test_mesh_model.py checks the coefficient itself: 0.0501 for the paper case).
+    r = subprocess.run([sys.executable, "-m", "gearmodel.cli", "report", "--out", str(tmp_path), "--friction",
+                        "iso14179", "--viscosity", "0.03", "--roughness", "0.5"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    data = json.loads((tmp_path / "summary.json").read_text())
+    assert data["friction_model"] == "iso14179"
+    assert data["mu"] == pytest.approx(0.0501, abs=5e-4)
+    assert data["jump_percent"] == pytest.approx(data["mu_sweep"]["0.05"]["jump_percent"] * data["mu"] / 0.05, rel=1e-6)
+
+
+def test_simulation_module_entry_writes_outputs_and_rejects_bad_arguments(tmp_path):
+    """``python -m gearmodel.simulation simulate`` (the stand-alone entry)."""
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "gearmodel.simulation", "simulate", "--duration", "0.05", "--settle", "0.02",
+           "--out", str(out)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    for f in ("timeseries.npz", "timeseries.csv", "summary.json", "orbits.png", "spectra.png"):
+        assert (out / f).exists()
+    summ = json.loads((out / "summary.json").read_text())
+    assert summ["mu"] == 0.05 and summ["parameters"]["m1"] == 42.2
+    with np.load(out / "timeseries.npz", allow_pickle=False) as z:
+        assert z["y1"].shape == z["t"].shape
+    for bad in (["--duration", "-1"], ["--duration", "0.05", "--mu", "0.9"], ["--duration", "x"]):
+        r = subprocess.run([sys.executable, "-m", "gearmodel.simulation", "simulate", *bad, "--out", str(out)],
+                           capture_output=True, text=True)
+        assert r.returncode == 2
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+# ---------------------------------------------------------------------------- 8. build_fmu.py
+def _build_fmu_script(tmp_path, *args):
+    return subprocess.run([sys.executable, str(REPO / "build_fmu.py"), *args], capture_output=True,
+                          text=True, cwd=tmp_path)
+
+
+@pytest.mark.parametrize("text,suffix,key", [
+    ("[gear]\nz1 = 3\n", ".toml", "z1"),
+    ("[gear]\nfoo = 1\n", ".toml", "foo"),
+    ("[parameters]\nmu = 'a lot'\n", ".toml", "parameters.mu"),
+    ('{"table": {"n_phase": 4}}', ".json", "n_phase"),
+    ('{"colour": {}}', ".json", "colour"),
+    ("[gear\n", ".toml", "TOML"),
+    ("[inputs]\nT1 = -5.0\n", ".toml", "[inputs] T1=-5.0 N.m is outside the allowed range"),
+    ("[inputs]\nT2 = 1e9\n", ".toml", "[inputs] T2=1000000000.0 N.m is outside"),
+])
+def test_build_fmu_script_bad_config_is_one_error_line_and_exit_code_2(tmp_path, text, suffix, key):
+    cfg = tmp_path / f"bad{suffix}"
+    cfg.write_text(text)
+    run = _build_fmu_script(tmp_path, "--config", str(cfg), "--out", str(tmp_path / "dist"))
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and key in lines[0] and str(cfg) in lines[0], run.stderr
+    assert not (tmp_path / "dist" / "HelicalGearPair.fmu").exists()
+
+
+def test_build_fmu_script_help_gives_units_and_defaults(tmp_path):
+    run = _build_fmu_script(tmp_path, "--help")
+    assert run.returncode == 0
+    for words in ("N m", "rad/s", "default: dist", "TOML"):
+        assert words in run.stdout

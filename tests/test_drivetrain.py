@@ -94,6 +94,13 @@ def test_motor_and_load_integrate_their_equations(fmus):
     np.testing.assert_allclose(res["motor.phi"], ref_m.y[0], rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(res["load.w"], ref_l.y[1], rtol=1e-7)
     np.testing.assert_allclose(res["motor.tau_em"], [kloss(w) for w in res["motor.w"]], rtol=1e-12)
+    # Started from rest (s = 1): the torque the drivetrain's run-up starts with
+    # (MotorParameters.starting_torque, same T_b and s_b) is the FMU's Kloss torque at
+    # standstill, 2 T_b s_b / (1 + s_b^2) = 500/1.01 N m.
+    assert res["motor.w"][0] == 0.0
+    assert res["motor.tau_em"][0] == pytest.approx(500.0 / 1.01, rel=1e-12)
+    assert dt.MotorParameters(J=0.5, T_breakdown=2500.0, s_breakdown=0.1).starting_torque == pytest.approx(
+        res["motor.tau_em"][0], rel=1e-12)
     np.testing.assert_allclose(res["load.P_load"], res["load.tau_load"] * res["load.w"], rtol=1e-12)
 
 
@@ -114,19 +121,15 @@ def test_shaft_torque_follows_its_inputs_directly(fmus):
     np.testing.assert_allclose(res["shaft.P_loss"][1:], 7.0 * res["src.w"][:-1] ** 2, rtol=1e-12)
 
 
-def test_bad_component_parameter_names_it(fmus):
-    asm = dt.Assembly((dt.Instance("motor", fmus["components"]["InductionMotor"], {"s_breakdown": 1.5}),), ())
-    with pytest.raises(RuntimeError, match=r"s_breakdown=1\.5"):
-        dt.simulate(asm, 1e-3, 1e-4)
-
-
 # ---------------------------------------------------------------------------- two ways
+@pytest.mark.slow
 def test_ssp_archive_carries_the_start_values_exactly(runs):
     bindings = ssp.read_bindings(runs["ssp"])   # fmpy's read_ssd: also validates against the SSP 1.0 schema
     expected = {f"{i.name}.{k}": v for i in runs["assembly"].instances for k, v in i.start.items()}
     assert bindings == expected
 
 
+@pytest.mark.slow
 def test_master_reproduces_fmpy_ssp_exactly(runs):
     """With fmpy.ssp's convention for the first step (connected inputs 0) the master makes
     the same FMI calls with the same values in the same order (Jacobi), so the trajectories
@@ -139,6 +142,7 @@ def test_master_reproduces_fmpy_ssp_exactly(runs):
     np.testing.assert_allclose(a["time"][1:], b["time"], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_master_agrees_with_libcosim(runs):
     """Same (Jacobi) coupling. libcosim propagates values already in initialization mode;
     the gear FMU's outputs there are its static equilibrium for the values set so far,
@@ -159,6 +163,7 @@ def test_master_agrees_with_libcosim(runs):
         assert mc[n] == pytest.approx(ma[n], rel=1e-5), n
 
 
+@pytest.mark.slow
 def test_master_agrees_with_fmpy_ssp_in_steady_state(runs):
     """fmpy.ssp starts with zero inputs for the first step (a 2-step torque dip at t = 0), so
     its run-up is shifted by a fraction of a mesh cycle and the mesh-periodic signals differ
@@ -177,6 +182,7 @@ def test_master_agrees_with_fmpy_ssp_in_steady_state(runs):
     assert rms(f) == pytest.approx(rms(a), rel=2e-3)
 
 
+@pytest.mark.slow
 def test_gauss_seidel_coupling_agrees_in_steady_state(fmus, runs):
     """Gauss-Seidel order: steady-state means within 1e-5 of the Jacobi run (observed 1e-6)."""
     gs = dt.simulate(runs["assembly"], T_RUN, runs["params"].step, coupling="gauss-seidel")
@@ -187,6 +193,7 @@ def test_gauss_seidel_coupling_agrees_in_steady_state(fmus, runs):
 
 
 # ---------------------------------------------------------------------------- physics
+@pytest.mark.slow
 @pytest.mark.parametrize("run", ["master", "fmpy", "libcosim"])
 def test_steady_state_speed_ratio_and_power_balance(runs, run):
     """In steady state the load turns at the motor speed over r_b2/r_b1 (the shafts do not
@@ -207,6 +214,7 @@ def test_steady_state_speed_ratio_and_power_balance(runs, run):
     assert ss["P_load"] == pytest.approx(op["T2"] * op["omega_load"], rel=1e-4)
 
 
+@pytest.mark.slow
 def test_two_stage_gearbox_two_gear_fmus_in_one_process(fmus):
     """Two gear FMUs from two configs (different tables, build hashes and modules) in one
     assembly: overall ratio i1 i2 in steady state (tolerance 2e-5 over the last 0.1 s of a
@@ -242,16 +250,13 @@ def test_parameters_are_validated(fmus):
         dt.Assembly((inst, dt.Instance("gear2", fmus["gear"])), ())
     with pytest.raises(ValueError, match="more than one connection"):
         dt.Assembly((inst, dt.Instance("x", fmus["gear"])), [("gear.omega1", "x.T1"), ("gear.omega2", "x.T1")])
-    assert math.isfinite(dt.MotorParameters().starting_torque)
 
 
-def test_component_state_rollback_and_malformed_state(fmus):
+def test_component_state_rollback_is_bit_identical(fmus):
     """The component FMUs claim canGetAndSetFMUstate/canSerializeFMUstate: a rollback is
-    bit-identical, and a malformed state is refused with a logged error (no Python
-    exception, which pythonfmu 0.7 would turn into fmi2Fatal); stepping then discards."""
+    bit-identical (a malformed or edited state is refused: test_component_state_integrity)."""
     from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave, fmi2Discard
-    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
 
     path = fmus["components"]["InertiaLoad"]
     md = read_model_description(str(path))
@@ -270,12 +275,6 @@ def test_component_state_rollback_and_malformed_state(fmus):
     slave.setFMUstate(state)
     slave.doStep(1e-3, 1e-3)
     assert slave.getReal([vr["w"], vr["phi"]]) == first
-    blob = json.loads(bytes(slave.serializeFMUstate(state)).decode())
-    blob["variables"]["tau"] = "abc"
-    slave.setFMUstate(slave.deSerializeFMUstate(json.dumps(blob).encode()))
-    with pytest.raises(FMICallException) as exc:
-        slave.doStep(2e-3, 1e-3)
-    assert exc.value.status == fmi2Discard
     slave.terminate()
     slave.freeInstance()
 

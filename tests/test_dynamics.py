@@ -5,10 +5,7 @@ torque balance), an eigen-analysis of the mass/stiffness/damping matrices agains
 spectrum of a simulated impulse response, the first law (energy balance), and an
 independent adaptive integrator (scipy solve_ivp, rtol 1e-10) for the stepper.
 """
-import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -44,6 +41,14 @@ def paper_table():
     """The paper's table (the project's build); built once per test module."""
     from gearmodel.mesh_table import mesh_stiffness_table
     return mesh_stiffness_table()
+
+
+@pytest.fixture(scope="module")
+def small_table():
+    """A coarse table of the paper's gear set (fast to build and to simulate)."""
+    from gearmodel.load_sharing import MeshOptions
+    from gearmodel.mesh_table import mesh_stiffness_table
+    return mesh_stiffness_table(options=MeshOptions(n_phase=64, n_slices=16))
 
 
 def run(pm, x, dt, n, T1, T2, omega_ref=None, max_step=None):
@@ -291,6 +296,31 @@ def test_advance_is_deterministic_and_respects_max_step(paper_table):
         dy.advance(x0, 0.0, -1.0, 1000.0, 3000.0, pm)
 
 
+def test_the_stepper_iterates_its_sub_steps(paper_table):
+    """advance() keeps no sequence of its n sub-steps (formerly a tuple of length n: 8 n
+    bytes and more); beyond MAX_SUBSTEPS it raises ValueError before any work. At the
+    FMU's default internal step (dynamics.fmu_internal_step), as an fmi2DoStep takes it."""
+    import tracemalloc
+    pm = dy.prepare(paper_table, dy.DynamicParameters())
+    T1, T2 = 1000.0, dy.mean_load_torque(pm, 1000.0)
+    x = dy.static_equilibrium(pm)
+    max_step = dy.fmu_internal_step(pm)
+    dt = 0.5                                   # about 30,000 sub-steps
+    n, sub = dy.internal_step(pm, dt, max_step)
+    assert 10_000 < n <= dy.MAX_SUBSTEPS
+    dy.advance(x, 0.0, dt, T1, T2, pm, max_step=max_step)   # propagator cached
+    tracemalloc.start()
+    try:
+        dy.advance(x, 0.0, dt, T1, T2, pm, max_step=max_step)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 * n, peak                  # a tuple of n references alone is 8 n bytes
+    too_long = (dy.MAX_SUBSTEPS + 10) * sub
+    with pytest.raises(ValueError, match=f"dt={too_long!r} s needs .* limit of {dy.MAX_SUBSTEPS}"):
+        dy.advance(x, 0.0, too_long, T1, T2, pm, max_step=max_step)
+
+
 def test_speed_regulated_load_holds_nominal_speed(paper_table):
     from gearmodel.simulation import simulate, summary
     res = simulate(paper_table, dy.DynamicParameters(), duration=0.6)
@@ -307,23 +337,45 @@ def test_speed_regulated_load_holds_nominal_speed(paper_table):
     assert s["dominant_frequency_Hz"] == pytest.approx(31.56 * 31 / (2 * math.pi), rel=0.01)
 
 
-def test_cli_writes_outputs_and_rejects_bad_arguments(tmp_path):
-    out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "gearmodel.simulation", "simulate", "--duration", "0.05", "--settle", "0.02",
-           "--out", str(out)]
-    r = subprocess.run(cmd, capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    for f in ("timeseries.npz", "timeseries.csv", "summary.json", "orbits.png", "spectra.png"):
-        assert (out / f).exists()
-    summ = json.loads((out / "summary.json").read_text())
-    assert summ["mu"] == 0.05 and summ["parameters"]["m1"] == 42.2
-    with np.load(out / "timeseries.npz", allow_pickle=False) as z:
-        assert z["y1"].shape == z["t"].shape
-    for bad in (["--duration", "-1"], ["--duration", "0.05", "--mu", "0.9"], ["--duration", "x"]):
-        r = subprocess.run([sys.executable, "-m", "gearmodel.simulation", "simulate", *bad, "--out", str(out)],
-                           capture_output=True, text=True)
-        assert r.returncode == 2
-        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+def test_simulate_refuses_results_outside_the_model(small_table):
+    """A load torque driving the gear ahead of the pinion separates the flanks without
+    bound: a DTE beyond 0.1 of the module is refused, not reported."""
+    from gearmodel.simulation import simulate
+    with pytest.raises(ValueError, match=r"dynamic transmission error reached .* µm, more than 0.1 of the "
+                                         r"normal module \(450 µm\)"):
+        simulate(small_table, dy.DynamicParameters(), duration=0.03, T2=-5e4, load="torque")
+
+
+def test_default_output_step_resolves_the_highest_mode(small_table):
+    from gearmodel.simulation import default_dt_out
+    pm = dy.prepare(small_table, dy.DynamicParameters())
+    t_mesh = pm.pitch / pm.params.omega1
+    dt = default_dt_out(pm, pm.params.omega1)
+    f_top = float(np.max(dy.natural_frequencies(pm)))
+    assert dt == pytest.approx(t_mesh / 128, rel=1e-12)        # the paper case
+    assert 1.0 / (dt * f_top) >= 4.0                            # >= 4 samples per period of the 2.58 kHz mode
+    assert 16 / t_mesh < 0.5 / dt / 2                           # the 16th mesh harmonic far from Nyquist
+    # any speed: a power-of-two fraction of the mesh cycle, >= 32 of them, >= 4 samples per mode period
+    for omega in (1.0, 31.56, 300.0):
+        n = pm.pitch / omega / default_dt_out(pm, omega)
+        assert n >= 32 and n == 2 ** round(math.log2(n)) and default_dt_out(pm, omega) * f_top <= 0.25
+
+
+def test_spectra_plot_has_the_force_spectrum_and_distinct_styles(small_table, tmp_path, monkeypatch):
+    from gearmodel import simulation
+    res = simulation.simulate(small_table, dy.DynamicParameters(), duration=0.05)
+    figures = []
+    monkeypatch.setattr(simulation, "_save", lambda fig, path, dpi: figures.append(fig))
+    plt = simulation._pyplot()
+    monkeypatch.setattr(plt, "close", lambda fig: None)  # keep the figure alive for the checks
+    simulation.plot_spectra(res, tmp_path / "spectra.png")
+    fig = figures[0]
+    labels = [ax.get_ylabel() for ax in fig.axes]
+    assert labels == ["displacement amplitude [nm]", "DTE amplitude [µm]", "force amplitude [N]"]
+    lines = {ln.get_label(): ln for ln in fig.axes[0].get_lines() if not ln.get_label().startswith("_")}
+    assert lines["y1"].get_linestyle() != lines["y2"].get_linestyle()
+    assert lines["z1"].get_linestyle() != lines["z2"].get_linestyle()
+    assert "μ = 0.05" in fig.axes[0].get_title()
 
 
 def _advance_textbook(x, dt, T1, T2, pm, omega_ref=None):
@@ -346,6 +398,7 @@ def _advance_textbook(x, dt, T1, T2, pm, omega_ref=None):
     return x
 
 
+@pytest.mark.slow
 def test_propagator_blocks_are_phi_functions():
     # g0, g1 = h phi_1(hA) B, h phi_2(hA) B and the stage blocks at h/3, 2h/3, against
     # scipy's expm and the integral definitions (trapezoid on a fine grid)

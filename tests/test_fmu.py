@@ -720,28 +720,6 @@ def test_unphysically_small_inertia_or_internal_step_is_refused_at_initializatio
     inst.free()
 
 
-def test_the_stepper_iterates_its_sub_steps(paper):
-    """advance() keeps no sequence of its n sub-steps (formerly a tuple of length n: 8 n
-    bytes and more); beyond MAX_SUBSTEPS it raises ValueError before any work."""
-    model, p = library_model(paper)
-    T1, T2 = paper.info["inputs"]["T1"], paper.info["inputs"]["T2"]
-    x = dynamics.static_equilibrium(model, None, T1, p["omega1_start"])
-    dt = 0.5                                   # 20,000 sub-steps
-    n, sub = dynamics.internal_step(model, dt, p["max_internal_step"])
-    assert 10_000 < n <= dynamics.MAX_SUBSTEPS
-    dynamics.advance(x, 0.0, dt, T1, T2, model, max_step=p["max_internal_step"])   # propagator cached
-    tracemalloc.start()
-    try:
-        dynamics.advance(x, 0.0, dt, T1, T2, model, max_step=p["max_internal_step"])
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert peak < 4 * n, peak                  # a tuple of n references alone is 8 n bytes
-    too_long = (dynamics.MAX_SUBSTEPS + 10) * sub
-    with pytest.raises(ValueError, match=f"dt={too_long!r} s needs .* limit of {dynamics.MAX_SUBSTEPS}"):
-        dynamics.advance(x, 0.0, too_long, T1, T2, model, max_step=p["max_internal_step"])
-
-
 # ---------------------------------------------------------------------------- damaged resources
 DAMAGED_HOST = textwrap.dedent("""
     import json, math, sys
@@ -857,6 +835,7 @@ def test_reset_restarts_from_the_initial_state(paper):
     np.testing.assert_array_equal(again, first)
 
 
+@pytest.mark.slow
 def test_instantiate_and_free_100_times_does_not_grow_memory(paper):
     """Python memory after 100 instantiate/initialize/step/free cycles stays below the
     footprint of one live instance (a leak of every instance would be 100 times that)."""
@@ -892,6 +871,7 @@ def test_instantiate_and_free_100_times_does_not_grow_memory(paper):
     assert (len(sys.path), len(sys.modules)) == (path_len, n_modules)
 
 
+@pytest.mark.slow
 def test_reset_100_times_does_not_grow_memory(paper):
     """fmi2Reset creates the slave anew (pythonfmu 0.7); the former instance is released
     at once. Measured after freeing the instance, so that its last table counts as freed."""
@@ -951,39 +931,6 @@ def test_freed_and_reset_instances_are_released_at_once(paper):
         assert alive() == base
     finally:
         gc.enable()
-
-
-# ---------------------------------------------------------------------------- build CLI
-def _cli(tmp_path, *args):
-    return subprocess.run([sys.executable, str(REPO / "build_fmu.py"), *args], capture_output=True,
-                          text=True, cwd=tmp_path)
-
-
-@pytest.mark.parametrize("text,suffix,key", [
-    ("[gear]\nz1 = 3\n", ".toml", "z1"),
-    ("[gear]\nfoo = 1\n", ".toml", "foo"),
-    ("[parameters]\nmu = 'a lot'\n", ".toml", "parameters.mu"),
-    ('{"table": {"n_phase": 4}}', ".json", "n_phase"),
-    ('{"colour": {}}', ".json", "colour"),
-    ("[gear\n", ".toml", "TOML"),
-    ("[inputs]\nT1 = -5.0\n", ".toml", "[inputs] T1=-5.0 N.m is outside the allowed range"),
-    ("[inputs]\nT2 = 1e9\n", ".toml", "[inputs] T2=1000000000.0 N.m is outside"),
-])
-def test_bad_config_is_one_error_line_and_exit_code_2(tmp_path, text, suffix, key):
-    cfg = tmp_path / f"bad{suffix}"
-    cfg.write_text(text)
-    run = _cli(tmp_path, "--config", str(cfg), "--out", str(tmp_path / "dist"))
-    assert run.returncode == 2
-    lines = run.stderr.strip().splitlines()
-    assert len(lines) == 1 and key in lines[0] and str(cfg) in lines[0], run.stderr
-    assert not (tmp_path / "dist" / "HelicalGearPair.fmu").exists()
-
-
-def test_cli_help_gives_units_and_defaults(tmp_path):
-    run = _cli(tmp_path, "--help")
-    assert run.returncode == 0
-    for words in ("N m", "rad/s", "default: dist", "TOML"):
-        assert words in run.stdout
 
 
 # ---------------------------------------------------------------------------- a second importer

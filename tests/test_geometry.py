@@ -144,5 +144,5 @@ def test_torque_limit_is_the_hertz_validity_limit():
 
 
 def test_paper_set_is_recognised():
-    assert PAPER.is_paper_set() and GearPair(**PAPER.to_dict()).is_paper_set()
+    assert PAPER.is_paper_set()   # (a copy through to_dict equals PAPER: test_to_from_dict_round_trip)
     assert not GearPair(z1=27, z2=60).is_paper_set() and not PAPER.spur_equivalent().is_paper_set()

@@ -13,6 +13,7 @@ def job(tmp_path_factory):
     return out, run_paper_case(str(out), duration=0.2, step=1e-4)
 
 
+@pytest.mark.slow
 def test_main_job_writes_everything(job):
     out, s = job
     for name in ("fmu_summary.json", "fmu_outputs.csv", "fmu/HelicalGearPair.fmu", "report/summary.json",
@@ -20,8 +21,12 @@ def test_main_job_writes_everything(job):
         assert (out / name).is_file(), name
     data = json.loads((out / "fmu_summary.json").read_text())
     assert data["mu"] == 0.05 and len(data["figures"]) == 3
+    # every output of the job is written atomically: no temporary file is left behind (the
+    # report's comparison.md and its words on the paper: tests/test_report.py::test_report_files)
+    assert not [p.name for p in out.rglob(".*")]
 
 
+@pytest.mark.slow
 def test_main_job_physics(job):
     _, s = job
     # Mean speeds over the steady window: the ratio is z2/z1 up to the speed ripple averaged
@@ -37,24 +42,6 @@ def test_main_job_physics(job):
     g = GearPair()
     f_static = 1000.0 / (g.base_radius1 * math.cos(g.base_helix_angle))
     assert s["signals"]["F_mesh"]["mean"] == pytest.approx(f_static, rel=0.01)
-
-
-def test_main_job_summary_says_why_it_differs_from_the_paper(job, capsys):
-    # issue 11: the first lines compared 3.16 % with the paper's 12 % (spur 3.11 % vs 25 %)
-    # without a word on why; the reason is in comparison.md, the lines point there
-    from gearmodel.cli import _print_report
-    out, s = job
-    assert s["report"]["paper_gear_set"] is True
-    _print_report(s["report"], f"{out}/report")
-    lines = capsys.readouterr().out.splitlines()
-    jump = next(line for line in lines if "jump at the pitch point" in line)
-    spur = next(line for line in lines if "spur version" in line)
-    assert "12 %" in jump and "comparison.md" in jump and "µm" in jump
-    assert "25 %" in spur and "comparison.md" in spur
-    md = (out / "report" / "comparison.md").read_text(encoding="utf-8")
-    assert "12 % would need mu of about" in md and "25 % is a literature value" in md
-    # every output of the job is written atomically: no temporary file is left behind
-    assert not [p.name for p in out.rglob(".*")]
 
 
 @pytest.mark.slow

@@ -81,8 +81,24 @@ def test_sainsot_reduces_to_published_formula():
     L, M, P, Q = (sainsot_coefficient(n, hf, tf) for n in "LMPQ")
     printed = np.cos(a1) ** 2 / PAPER.youngs_modulus * (L * (u / s_f) ** 2 + M * (u / s_f) + P * (1 + Q * np.tan(a1) ** 2))
     np.testing.assert_allclose(c_nn, printed, rtol=1e-12)
-    # Published validity range of the fit (h_f in [1.4, 7], theta_f in [0.01, 0.12]).
-    assert 1.4 <= hf <= 7 and 0.01 <= tf <= 0.12
+    # (The fit's published validity range is enforced by the library: test_sainsot_domain_is_enforced.)
+
+
+def test_cornell_reduces_to_published_formula():
+    # The older constant-coefficient formula (Weber / O'Donnell as printed by Cornell) for a
+    # normal load alone, delta_f = (1 - nu^2) cos^2(a_m)/E [5.306 (u/H_f)^2
+    # + 2 (1 - nu - 2 nu^2)/(1 - nu^2) (u/H_f) + 1.534 (1 + 0.4167 tan^2(a_m)/(1 + nu))],
+    # H_f = 2 h_root, on the z1 = 20 pinion for which Sainsot's fit is refused.
+    gear = GearPair(z1=20)
+    prof = tooth_profile(gear, 1)
+    rho = np.linspace(gear.rho_start, gear.rho_end, 5)
+    c_nn, _ = foundation_compliance(prof, rho, MAT, gear.bore_radius(1), model="cornell")
+    h_c, y_c, a1 = prof.contact_point(rho)
+    u = (y_c - prof.root_radius) - h_c * np.tan(a1)
+    H, nu, E = 2 * prof.h_root, PAPER.poisson_ratio, PAPER.youngs_modulus
+    printed = (1 - nu ** 2) * np.cos(a1) ** 2 / E * (5.306 * (u / H) ** 2 + 2 * (1 - nu - 2 * nu ** 2) / (1 - nu ** 2)
+                                                      * (u / H) + 1.534 * (1 + 0.4167 * np.tan(a1) ** 2 / (1 + nu)))
+    np.testing.assert_allclose(c_nn, printed, rtol=1e-12)
 
 
 def test_hertz_laws():
@@ -145,15 +161,21 @@ def test_friction_sums_are_consistent(table):
 
 
 def test_friction_power_never_negative(table):
-    # Per contact: dissipation mu N |v_s|, with the direction convention s = sgn(v_s).
-    rho = np.linspace(PAPER.rho_start, PAPER.rho_end, 301)
-    v = sliding_velocity(PAPER, rho, 31.56)
-    s = friction_direction(PAPER, rho)
-    assert np.all(s * v >= 0)
-    assert np.all(friction_power(PAPER, rho, 1.0, 0.1, 31.56) >= 0)
-    # From the table's factors: P = mu F (omega1 fric_l1 - omega2 fric_l2) = mu sum s N v_s >= 0.
+    # Per contact, from the kinematics of the pitch point (omega1 rho_C = omega2 (D - rho_C),
+    # rolling without sliding there): v_s = (omega1 + omega2) (rho1 - rho_C), the friction
+    # direction s = sgn(v_s) and the dissipation mu N |v_s|.
     w1 = 31.56
     w2 = w1 * PAPER.z1 / PAPER.z2
+    rho = np.linspace(PAPER.rho_start, PAPER.rho_end, 301)
+    v_exact = (w1 + w2) * (rho - PAPER.rho_pitch)
+    v = sliding_velocity(PAPER, rho, w1)
+    np.testing.assert_allclose(v, v_exact, rtol=0, atol=1e-12 * np.abs(v_exact).max())
+    s = friction_direction(PAPER, rho)
+    far = np.abs(v_exact) > 1e-9 * np.abs(v_exact).max()
+    np.testing.assert_array_equal(s[far], np.sign(v_exact[far]))
+    np.testing.assert_allclose(friction_power(PAPER, rho, 2.5e3, 0.1, w1), 0.1 * 2.5e3 * np.abs(v_exact),
+                               rtol=0, atol=1e-9 * 2.5e2 * np.abs(v_exact).max())
+    # From the table's factors: P = mu F (omega1 fric_l1 - omega2 fric_l2) = mu sum s N v_s >= 0.
     power = table.mu[:, None] * (w1 * table.fric_l1 - w2 * table.fric_l2)
     assert np.all(power >= -1e-12)
     assert np.all(power[1:] > 0)
@@ -232,9 +254,9 @@ def test_sainsot_domain_is_enforced():
         mesh_stiffness_table(GearPair(bore_diameter1=0.01), MeshOptions(mu_grid=(0.0,)))
     with pytest.raises(ValueError, match=r"z1=20: .* theta_f = 0.15\d* rad is outside the range \[0.01, 0.12\]"):
         mesh_stiffness_table(GearPair(z1=20), MeshOptions(mu_grid=(0.0,)))
-    # The older formula has no such domain and builds.
-    table = mesh_stiffness_table(GearPair(z1=20), MeshOptions(mu_grid=(0.0,), foundation="cornell"))
-    assert table.k_mesh[0].mean() > 0
+    # The older formula has no such domain and builds (its compliance against its printed
+    # form: test_cornell_reduces_to_published_formula).
+    mesh_stiffness_table(GearPair(z1=20), MeshOptions(mu_grid=(0.0,), foundation="cornell"))
 
 
 def test_mesh_options_validation():

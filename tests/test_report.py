@@ -29,6 +29,8 @@ def test_report_files(report):
     assert len(data["figures"]) == 6
     md = (out / "comparison.md").read_text(encoding="utf-8")
     assert "0.12 µm" in md and "| 0.15 |" in md and "load basis" in md.lower()
+    # issue 11: why the jump and the spur figure differ from the paper's 12 % and 25 %
+    assert "12 % would need mu of about" in md and "25 % is a literature value" in md
     assert " um" not in md and "not the paper's gear set" not in md
     assert data["paper_gear_set"] is True
     # atomic writes leave no temporary files behind
@@ -36,28 +38,14 @@ def test_report_files(report):
 
 
 def test_report_numbers(report):
+    # (xi_C and the largest load at the pitch point: tests/test_geometry.py and
+    # tests/test_mesh_model.py::test_largest_load_near_pitch_point, from the same functions)
     _, s = report
-    assert s["xi_pitch"] == pytest.approx(2.0403, abs=1e-3)
-    assert abs(s["max_load_xi"] - s["xi_pitch"]) < 0.1
     # The jump is linear in mu: its ratio over the sweep equals the ratio of the mu values.
     sweep = s["mu_sweep"]
     assert sweep["0.1"]["jump_um"] / sweep["0.05"]["jump_um"] == pytest.approx(2.0, rel=1e-9)
     # The helical pair's mesh-level friction effect is smaller than the spur pair's (paper).
     assert s["mesh_ste_change_percent"] < s["spur_mesh_ste_change_percent"]
-
-
-def test_report_with_the_iso14179_friction_model(tmp_path):
-    # The CLI evaluates ISO/TR 14179-2 at the operating point and reports with that mu
-    # (tests/test_mesh_model.py checks the coefficient itself: 0.0501 for the paper case).
-    import subprocess
-    import sys
-    r = subprocess.run([sys.executable, "-m", "gearmodel.cli", "report", "--out", str(tmp_path), "--friction",
-                        "iso14179", "--viscosity", "0.03", "--roughness", "0.5"], capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr
-    data = json.loads((tmp_path / "summary.json").read_text())
-    assert data["friction_model"] == "iso14179"
-    assert data["mu"] == pytest.approx(0.0501, abs=5e-4)
-    assert data["jump_percent"] == pytest.approx(data["mu_sweep"]["0.05"]["jump_percent"] * data["mu"] / 0.05, rel=1e-6)
 
 
 FAST = MeshOptions(n_phase=16, n_slices=8)

@@ -76,6 +76,7 @@ def test_mesh_resonance_raises_dte_and_dynamic_factor(fmu):
     assert peak["dynamic_factor"] > max(low["dynamic_factor"], high["dynamic_factor"]) + 0.2
 
 
+@pytest.mark.slow
 def test_serial_sweep_equals_a_real_dask_cluster(fmu, tmp_path):
     """A ``dask scheduler`` and a ``dask worker`` (2 processes) started as separate processes
     on 127.0.0.1; the sweep's rows equal the serial run's exactly: run_point is
@@ -247,6 +248,7 @@ def test_worker_runs_only_the_fmu_the_scheduler_hashed(fmu, other_fmu, tmp_path,
         sw._worker_fmu(data, digest, private)
 
 
+@pytest.mark.slow
 def test_rerun_refuses_to_truncate_and_resume_completes(fmu, tmp_path):
     """Issue 11.2 on the command line: running again into the same --out truncated the kept
     rows. Now: exit 2 and one line naming the CSV, --resume and --overwrite (the file is not
@@ -417,6 +419,7 @@ def test_progress_lines_when_stderr_is_not_a_terminal(fmu, tmp_path, monkeypatch
     assert done == sorted(done) and done[0] == 0 and done[-1] >= 2 and all("/3 points" in ln for ln in err)
 
 
+@pytest.mark.slow
 def test_sweep_leaves_nothing_in_the_temporary_directory(fmu, tmp_path):
     """Issue 11.6: a Dask sweep left ``gearmodel-sweep-fmus/`` and ``dask-scratch-space/`` in the
     temporary directory; now neither a serial nor a local-cluster sweep leaves anything."""

@@ -1,8 +1,7 @@
-"""Mesh-table file: round trip, self-description, rejection of corrupt or mismatched files, CLI."""
+"""Mesh-table file: round trip, self-description, rejection of corrupt or mismatched files, the FMU
+build's table cache (the ``table`` command: tests/test_cli.py)."""
 import io
 import json
-import subprocess
-import sys
 import zipfile
 
 import numpy as np
@@ -116,42 +115,6 @@ def test_mismatched_expected_hash(saved):
     _, path, digest = saved
     with pytest.raises(ValueError, match="mismatched table"):
         load_table(path, expected_hash="0" * 64)
-
-
-def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "gearmodel.cli", *args], capture_output=True, text=True)
-
-
-def test_cli_table_writes_loadable_file(tmp_path):
-    out = tmp_path / "t.npz"
-    r = _cli("table", "--out", str(out), "--phases", "32", "--slices", "16")
-    assert r.returncode == 0, r.stderr
-    table = load_table(out)
-    assert table.n_phase == 32 and table.options["n_slices"] == 16
-
-
-@pytest.mark.parametrize("args, fragment", [
-    (("table", "--out", "x.npz", "--torque", "-3"), "torque=-3 is outside the allowed range (0, inf) N m"),
-    (("table", "--out", "x.npz", "--phases", "4"), "phases=4 is outside the allowed range [16, 100000]"),
-    (("table", "--out", "x.npz", "--slices", "many"), "slices='many' is not an integer"),
-    (("table", "--out", "x.npz", "--foundation", "fem"), "invalid choice: 'fem'"),
-    (("report", "--out", "d", "--mu", "0.7"), "mu=0.7 is outside the allowed range [0, 0.5]"),
-    (("table",), "the following arguments are required: --out"),
-    (("table", "--out", "/nonexistent/dir/x.npz", "--phases", "16"), "No such file or directory"),
-])
-def test_cli_bad_arguments_exit_2_with_one_line(args, fragment):
-    r = _cli(*args)
-    assert r.returncode == 2
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and fragment in lines[0]
-
-
-def test_cli_bad_gear_config_names_parameter(tmp_path):
-    cfg = tmp_path / "g.json"
-    cfg.write_text(json.dumps({"z1": 31, "poisson_ratio": 0.7}))
-    r = _cli("table", "--out", str(tmp_path / "t.npz"), "--gear-config", str(cfg))
-    assert r.returncode == 2
-    assert r.stderr.count("\n") == 1 and "poisson_ratio=0.7" in r.stderr
 
 
 def test_table_arrays_are_read_only(saved):

@@ -1,0 +1,267 @@
+"""Analysis of the 6-DOF model, outside the FMU runtime: the state derivative (vectorised
+:func:`rhs` and scalar :func:`_rhs_scalar`) for the ``scipy.integrate.solve_ivp``
+reference trajectory (:func:`reference_solution`, DOP853), the linearised matrices,
+natural frequencies and modal damping ratios, and the energy balance (the first law,
+with the work of the time-varying mesh stiffness booked explicitly). Equations of motion
+as in [1] (mesh force projected on the tooth normal as [2]); friction direction as [6].
+
+Not bundled into the pythonfmu FMU (scipy is imported lazily, and an edit here leaves
+the FMU's code and GUID unchanged).
+
+References
+----------
+.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
+   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
+   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
+.. [2] A. Kahraman, "Dynamic analysis of a multi-mesh helical gear train",
+   J. Mech. Des. 116 (1994) 706-712: mesh deflection projected on the tooth normal,
+   F_y = F cos beta_b, F_z = F sin beta_b (consistent single-spring form).
+.. [6] M. Vaishya, R. Singh, "Sliding friction-induced non-linearity and parametric
+   effects in gear dynamics", J. Sound Vib. 248 (2001) 671-694: friction direction
+   sgn(sliding velocity), smoothed for numerical integration.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .mesh_law import _mesh_scalar, mesh_forces
+from .propagator import PreparedModel, _as_prepared
+
+
+def load_torque(x, T2, pm: PreparedModel, omega_ref=None):
+    """Load torque on the gear [N m]: T2, or T2 + c_s (th2dot - w2ref) + k_s xi when
+    speed-regulated with pinion reference speed ``omega_ref`` (w2ref = omega_ref r_b1/r_b2)."""
+    x = np.asarray(x, dtype=float)
+    if omega_ref is None:
+        return np.broadcast_to(np.asarray(T2, dtype=float), x.shape[:-1]).copy()
+    w2 = omega_ref * pm.rb1 / pm.rb2
+    return T2 + pm.c_s * (x[..., 11] - w2) + pm.k_s * x[..., 12]
+
+
+def rhs(x, T1, T2, pm: PreparedModel, omega_ref=None) -> np.ndarray:
+    """State derivative dx/dt of the full nonlinear model (vectorised over leading axes)."""
+    x = np.asarray(x, dtype=float)
+    q, v = x[..., 0:6], x[..., 6:12]
+    m = mesh_forces(x, pm)
+    gen = -m["F"][..., None] * pm.g + m["Q_fric"]
+    gen = gen - q @ (pm.k_lin - pm.k0 * np.outer(pm.g, pm.g)).T - v @ (pm.c_lin - pm.params.c_mesh * np.outer(pm.g, pm.g)).T
+    gen[..., 2] += T1
+    gen[..., 5] -= load_torque(x, T2, pm, omega_ref)
+    out = np.empty_like(x)
+    out[..., 0:6] = v
+    out[..., 6:12] = gen / pm.mass
+    out[..., 12] = 0.0 if omega_ref is None else x[..., 11] - omega_ref * pm.rb1 / pm.rb2
+    return out
+
+
+def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated):
+    """dx/dt for one state (list of 13 floats); scalar version of :func:`rhs` for the
+    reference integrator (about 20x cheaper per call than the vectorised form)."""
+    p = pm.params
+    mu = p.mu * math.tanh(s[8] / p.friction_speed_scale)
+    f, q_n, q_l1, q_l2 = _mesh_scalar(pm, s, mu)[:4]  # F, mu' F fric_n, mu' F fric_l1, mu' F fric_l2
+    cb, sb = pm.cb, pm.sb
+    kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
+    cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
+    kb, cbr = p.k_bearing, p.c_bearing
+    fnet = f - q_n  # along -n on the pinion, +n on the gear
+    t2 = T2 + (pm.c_s * (s[11] - w2) + pm.k_s * s[12] if regulated else 0.0)
+    m = pm.mass
+    return [s[6], s[7], s[8], s[9], s[10], s[11],
+            (-fnet * cb - kb * s[0] - cbr * s[6]) / m[0],
+            (-fnet * sb - kz * s[1] - cz * s[7]) / m[1],
+            (T1 - f * pm.rb1 * cb - q_l1) / m[2],
+            (fnet * cb - kb * s[3] - cbr * s[9]) / m[3],
+            (fnet * sb - kz * s[4] - cz * s[10]) / m[4],
+            (-t2 + f * pm.rb2 * cb + q_l2) / m[5],
+            (s[11] - w2) if regulated else 0.0]
+
+
+# ---------------------------------------------------------------------------- reference
+def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
+                       rtol=1e-10, atol=None, method="DOP853"):
+    """Reference trajectory by ``scipy.integrate.solve_ivp`` (adaptive, tight tolerance).
+
+    Same model as :func:`advance` (vectorised :func:`rhs`); T1, T2 constant [N m].
+    ``atol`` defaults to per-state scales (1e-13 m, 1e-12 rad, 1e-9 m/s, 1e-8 rad/s).
+    The step is limited to one interval of the computed table grid at the nominal speed
+    so that the kinks of the piecewise-linear k_e(phase) are not stepped over blindly (a
+    spline-resampled table has no kinks at its finer points).
+    Returns an array (len(t_eval), 13). scipy is imported here only.
+    """
+    from scipy.integrate import solve_ivp  # lazy: the stepper needs numpy only
+
+    pm = _as_prepared(table, params)
+    t_eval = np.asarray(t_eval, dtype=float)
+    if atol is None:
+        atol = np.array([1e-13, 1e-13, 1e-12, 1e-13, 1e-13, 1e-12,
+                         1e-9, 1e-9, 1e-8, 1e-9, 1e-9, 1e-8, 1e-12])
+    max_step = pm.pitch / max(pm.params.omega1, 1e-9) / pm.n_computed
+    regulated = omega_ref is not None
+    w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
+    T1, T2 = float(T1), float(T2)
+    sol = solve_ivp(lambda t, x: _rhs_scalar(pm, x.tolist(), T1, T2, w2, regulated),
+                    (t_eval[0], t_eval[-1]), np.asarray(x0, dtype=float), method=method,
+                    t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step)
+    if not sol.success:
+        raise RuntimeError(f"reference integration failed: {sol.message}")
+    return sol.y.T
+
+
+# ---------------------------------------------------------------------------- linear analysis
+def linear_matrices(pm: PreparedModel, k_mesh: float | None = None) -> tuple:
+    """(M, C, K) 6x6 of the model linearised about a loaded state with constant
+    k_e = ``k_mesh`` (default the mean k0), contact maintained, friction factors fixed
+    at their means and the load torque prescribed (no speed loop). The friction force
+    mu F w with F = k delta + c_m delta_dot adds the non-symmetric terms
+    -mu w (k g^T) to K and -mu w (c_m g^T) to C (see the module docstring).
+    """
+    k = pm.k0 if k_mesh is None else float(k_mesh)
+    p = pm.params
+    kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
+    cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
+    kb = np.diag([p.k_bearing, kz, 0.0, p.k_bearing, kz, 0.0])
+    cbm = np.diag([p.c_bearing, cz, 0.0, p.c_bearing, cz, 0.0])
+    w = (np.mean(pm.fn_row) * pm.w_n + np.mean(pm.fl1_row) * np.array([0, 0, -1.0, 0, 0, 0])
+         + np.mean(pm.fl2_row) * np.array([0, 0, 0, 0, 0, 1.0]))
+    g = pm.g
+    K = kb + k * np.outer(g, g) - p.mu * k * np.outer(w, g)
+    C = cbm + p.c_mesh * np.outer(g, g) - p.mu * p.c_mesh * np.outer(w, g)
+    return np.diag(pm.mass), C, K
+
+
+def natural_frequencies(pm: PreparedModel, k_mesh: float | None = None, damped: bool = True) -> np.ndarray:
+    """Natural frequencies [Hz] of :func:`linear_matrices`, ascending, rigid-body mode (0 Hz)
+    included. ``damped``: imaginary parts of the eigenvalues of the first-order system
+    [[0, I], [-M^-1 K, -M^-1 C]] / 2 pi; otherwise sqrt(eig(M^-1 K)) / 2 pi (undamped)."""
+    M, C, K = linear_matrices(pm, k_mesh)
+    minv = np.linalg.inv(M)
+    if not damped:
+        ev = np.linalg.eigvals(minv @ K)
+        return np.sort(np.sqrt(np.abs(ev.real))) / (2.0 * math.pi)
+    a = np.zeros((12, 12))
+    a[:6, 6:] = np.eye(6)
+    a[6:, :6] = -minv @ K
+    a[6:, 6:] = -minv @ C
+    lam = np.linalg.eigvals(a)
+    f = np.abs(lam.imag) / (2.0 * math.pi)
+    # each oscillatory mode appears as a conjugate pair; keep one of each pair
+    f = np.sort(f)
+    osc = f[f > 1e-3][::2]  # below 1 mHz: the rigid-body rotation (numerically ~1e-6 Hz)
+    n_rigid = 6 - osc.size
+    return np.concatenate([np.zeros(max(n_rigid, 0)), osc])
+
+
+def modal_damping_ratios(pm: PreparedModel, k_mesh: float | None = None) -> np.ndarray:
+    """Damping ratios -Re(lambda)/|lambda| of the oscillatory modes, ordered like
+    :func:`natural_frequencies` (its non-zero entries)."""
+    M, C, K = linear_matrices(pm, k_mesh)
+    minv = np.linalg.inv(M)
+    a = np.zeros((12, 12))
+    a[:6, 6:] = np.eye(6)
+    a[6:, :6] = -minv @ K
+    a[6:, 6:] = -minv @ C
+    lam = np.linalg.eigvals(a)
+    lam = lam[lam.imag > 2.0 * math.pi * 1e-3]
+    lam = lam[np.argsort(lam.imag)]
+    return -lam.real / np.abs(lam)
+
+
+# ---------------------------------------------------------------------------- energy
+def _slope(pm: PreparedModel, row: np.ndarray, phase) -> np.ndarray:
+    """d(row)/d(phase) of the periodic piecewise-linear interpolant (per-interval constant)."""
+    ph = np.concatenate([pm.phase, [pm.phase[0] + 1.0]])
+    vals = np.concatenate([row, [row[0]]])
+    slopes = np.diff(vals) / np.diff(ph)
+    p = np.mod(np.asarray(phase) - pm.phase[0], 1.0) + pm.phase[0]
+    i = np.clip(np.searchsorted(ph, p, side="right") - 1, 0, slopes.size - 1)
+    return slopes[i]
+
+
+def energy_powers(x, T1, T2_load, pm: PreparedModel) -> dict:
+    """Energies [J] and powers [W] along states ``x`` (N, 13), for the energy balance
+
+        d/dt (E_kin + V) = P_in - P_out - P_bearing - P_mesh_damping - P_friction + P_param
+
+    E_kin = 1/2 qdot^T M qdot; V = bearing springs + 1/2 k_e d+^2 (d = delta - e, d+ = max(d, 0)
+    with contact loss); P_in = T1 theta1_dot; P_out = T2_load theta2_dot; P_bearing =
+    qdot^T C_b qdot; P_mesh_damping = (F - k_e d+) d_dot; P_friction = -Q_fric . qdot (the
+    power the friction terms withdraw); P_param = 1/2 (dk_e/dt) d+^2 - F e_dot, the work
+    rate of the time-varying stiffness and of the tooth error. The last term is a source
+    in any model with F = k(t) d (the stiffness changes with the pinion angle, and that
+    change does work on the spring); it is booked explicitly here. ``T1``, ``T2_load``
+    scalars or arrays (N,).
+    """
+    x = np.asarray(x, dtype=float)
+    q, v = x[:, 0:6], x[:, 6:12]
+    p = pm.params
+    m = mesh_forces(x, pm)
+    kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
+    cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
+    d = m["delta"] - m["e"]
+    dp = np.maximum(d, 0.0) if p.contact_loss else d
+    d_dot = m["delta_dot"] - m["e_dot"]
+    kdot = _slope(pm, pm.k_row, m["phase"]) * v[:, 2] / pm.pitch
+    ekin = 0.5 * np.sum(pm.mass * v ** 2, axis=1)
+    vb = 0.5 * p.k_bearing * (q[:, 0] ** 2 + q[:, 3] ** 2) + 0.5 * kz * (q[:, 1] ** 2 + q[:, 4] ** 2)
+    vm = 0.5 * m["k_mesh"] * dp ** 2
+    return {
+        "E_kin": ekin, "V_bearing": vb, "V_mesh": vm, "E_total": ekin + vb + vm,
+        "P_in": np.asarray(T1) * v[:, 2],
+        "P_out": np.asarray(T2_load) * v[:, 5],
+        "P_bearing": p.c_bearing * (v[:, 0] ** 2 + v[:, 3] ** 2) + cz * (v[:, 1] ** 2 + v[:, 4] ** 2),
+        "P_mesh_damping": (m["F"] - m["k_mesh"] * dp) * d_dot,
+        "P_friction": -np.sum(m["Q_fric"] * v, axis=1),
+        "P_param": 0.5 * kdot * dp ** 2 - m["F"] * m["e_dot"],
+    }
+
+
+def _integrate(y, t):
+    """Composite Simpson (odd number of equally spaced points) or trapezoid [J]."""
+    y, t = np.asarray(y, dtype=float), np.asarray(t, dtype=float)
+    n = y.size
+    if n >= 3 and n % 2 == 1 and np.allclose(np.diff(t), t[1] - t[0], rtol=1e-9, atol=0):
+        h = t[1] - t[0]
+        return float(h / 3.0 * (y[0] + y[-1] + 4.0 * y[1:-1:2].sum() + 2.0 * y[2:-1:2].sum()))
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def energy_balance(t, x, T1, T2_load, pm: PreparedModel) -> dict:
+    """Integrated energy balance over a recorded run (t (N,), x (N, 13)) [J].
+
+    Returns W_in, W_out, dE (change of kinetic + elastic energy), W_bearing,
+    W_mesh_damping, W_friction, W_param, ``dissipation`` = W_bearing + W_mesh_damping +
+    W_friction, ``residual`` = W_in - W_out + W_param - dE - dissipation and
+    ``residual_without_param`` (the balance with the stiffness-variation work omitted),
+    plus the relative residuals (divided by the dissipation).
+    """
+    t = np.asarray(t, dtype=float)
+    pw = energy_powers(x, T1, T2_load, pm)
+    if np.ndim(T1) == 0:  # constant torque: exact input work
+        w_in = float(T1) * float(x[-1, 2] - x[0, 2])
+    else:
+        w_in = _integrate(pw["P_in"], t)
+    if np.ndim(T2_load) == 0:
+        w_out = float(T2_load) * float(x[-1, 5] - x[0, 5])
+    else:
+        w_out = _integrate(pw["P_out"], t)
+    out = {"W_in": w_in, "W_out": w_out, "dE": float(pw["E_total"][-1] - pw["E_total"][0])}
+    for k in ("bearing", "mesh_damping", "friction"):
+        out["W_" + k] = _integrate(pw["P_" + k], t)
+    # stiffness/error work as Stieltjes sums int 1/2 d+^2 dk - int F de (trapezoidal in the
+    # integrand, exact increments of k and e): k_e has a slope jump at every table point,
+    # which a quadrature of 1/2 k_dot d+^2 in time would straddle.
+    m = mesh_forces(x, pm)
+    d = m["delta"] - m["e"]
+    d2 = (np.maximum(d, 0.0) if pm.params.contact_loss else d) ** 2
+    out["W_param"] = float(np.sum(0.25 * (d2[1:] + d2[:-1]) * np.diff(m["k_mesh"]))
+                           - np.sum(0.5 * (m["F"][1:] + m["F"][:-1]) * np.diff(m["e"])))
+    diss = out["W_bearing"] + out["W_mesh_damping"] + out["W_friction"]
+    out["dissipation"] = diss
+    out["residual"] = w_in - w_out + out["W_param"] - out["dE"] - diss
+    out["residual_without_param"] = w_in - w_out - out["dE"] - diss
+    out["relative_residual"] = abs(out["residual"]) / abs(diss) if diss else math.inf
+    out["relative_residual_without_param"] = abs(out["residual_without_param"]) / abs(diss) if diss else math.inf
+    return out

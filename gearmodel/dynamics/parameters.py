@@ -1,0 +1,177 @@
+"""Parameters of the 6-DOF helical-pair model: the state layout, the paper's constants,
+:class:`DynamicParameters` (validated; the paper's values [1] as defaults) and the
+gear-blank inertias (:func:`resolve_inertias`, [5]). Part of the FMU runtime.
+
+References
+----------
+.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
+   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
+   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
+.. [5] G. Niemann, H. Winter, Maschinenelemente II, Springer 1989: polar moment of a
+   solid disc blank (via gearmodel.geometry.GearPair.blank_inertia).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from ..mesh_table import MeshTable
+
+#: Number of state variables: q (6), qdot (6), speed-controller integrator (1).
+N_STATE = 13
+#: Names of the state variables, in order.
+STATE_NAMES = ("y1", "z1", "theta1", "y2", "z2", "theta2",
+               "y1_dot", "z1_dot", "theta1_dot", "y2_dot", "z2_dot", "theta2_dot", "xi")
+STATE_UNITS = ("m", "m", "rad", "m", "m", "rad", "m/s", "m/s", "rad/s", "m/s", "m/s", "rad/s", "rad")
+
+#: The paper's power [W]; omega1 = P / T1.
+PAPER_POWER = 31.56e3
+PAPER_TORQUE = 1000.0
+
+
+def _check(name, value, lo, hi, lo_open=True, hi_open=True, unit="", allow_none=False):
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}={value!r} must be a real number")
+    v = float(value)
+    bad = (not math.isfinite(v)) or (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
+    if bad:
+        lb = "(" if lo_open else "["
+        rb = ")" if hi_open else "]"
+        raise ValueError(f"{name}={value!r} {unit} is outside the allowed range {lb}{lo}, {hi}{rb} {unit}".replace("  ", " "))
+
+
+@dataclass(frozen=True)
+class DynamicParameters:
+    """Dynamic parameters of the 6-DOF model (SI units), the paper's values [1] as defaults.
+
+    Parameters
+    ----------
+    m1, m2 : float
+        Masses of pinion and gear [kg] (paper: 42.2 kg each), in (0, 1e5).
+    J1, J2 : float or None
+        Polar moments of inertia [kg m^2], in (0, 1e4). Not in the paper: ``None`` takes
+        them from the gear blanks, J = rho pi b (r^4 - r_bore^4) / 2 at the reference
+        radius (:meth:`gearmodel.geometry.GearPair.blank_inertia`, [5]), see
+        :func:`resolve_inertias`.
+    c_mesh : float
+        Mesh damping c_m along the tooth normal [N s/m] (paper: 250), in [0, 1e8).
+    c_bearing, k_bearing : float
+        Bearing damping [N s/m] (paper: 1.53e4), in [0, 1e9), and stiffness [N/m]
+        (paper: 5e8), in (0, 1e13), in y for both gears.
+    c_bearing_z, k_bearing_z : float or None
+        The same in z; ``None`` uses the y values (the paper gives one value for both).
+    mu : float
+        Friction coefficient [-], in [0, 0.5]; must lie inside the table's mu grid. The
+        paper states none; 0.05 is a typical mean coefficient of lubricated steel gears
+        (ISO/TR 14179-2 gives 0.04 ... 0.08 for such operating points).
+    error_amplitude, error_phase : float
+        No-load transmission error along the tooth normal, e(phase) =
+        error_amplitude sin(2 pi phase + error_phase) [m], [rad]; amplitude in [0, 1e-3].
+        Default 0: the table describes error-free involutes and already carries the
+        parametric excitation in k_e; using its loaded STE as e would count it twice.
+    contact_loss : bool
+        If true (default) the mesh force is clipped to F >= 0 and vanishes when the
+        teeth separate (delta - e <= 0).
+    T1 : float
+        Nominal input torque [N m] (paper: 1000), finite, > 0.
+    omega1 : float
+        Nominal pinion speed [rad/s], > 0 (paper: P / T1 = 31.56 rad/s).
+    speed_bandwidth : float
+        Natural frequency [Hz] of the speed-regulating load, in (0, 1e3): the load
+        torque is T2 + c_s (theta2_dot - omega2_ref) + k_s xi with
+        k_s = J_eq (2 pi f)^2, c_s = 2 zeta J_eq 2 pi f, J_eq = J2 + J1 (r_b2/r_b1)^2
+        (the drive-train rigid-body inertia referred to the gear).
+    speed_damping_ratio : float
+        zeta of that loop, in (0, 10].
+    friction_speed_scale : float
+        omega_f [rad/s], in (0, 1e3]: the friction forces follow the direction of sliding,
+        which reverses with the pinion speed, through sigma = tanh(theta1_dot / omega_f)
+        (a regularised sign, as in Vaishya & Singh 2001 [6]): sigma = 1 in forward running
+        (tanh(31.56 / 0.01) = 1 exactly in double precision), -1 when the pinion runs
+        backward, and friction vanishes at standstill instead of chattering.
+    """
+
+    m1: float = 42.2
+    m2: float = 42.2
+    J1: float | None = None
+    J2: float | None = None
+    c_mesh: float = 250.0
+    c_bearing: float = 1.53e4
+    k_bearing: float = 5e8
+    c_bearing_z: float | None = None
+    k_bearing_z: float | None = None
+    mu: float = 0.05
+    error_amplitude: float = 0.0
+    error_phase: float = 0.0
+    contact_loss: bool = True
+    T1: float = PAPER_TORQUE
+    omega1: float = PAPER_POWER / PAPER_TORQUE
+    speed_bandwidth: float = 5.0
+    speed_damping_ratio: float = 1.0
+    friction_speed_scale: float = 0.01
+
+    def __post_init__(self) -> None:
+        _check("m1", self.m1, 0.0, 1e5, unit="kg")
+        _check("m2", self.m2, 0.0, 1e5, unit="kg")
+        _check("J1", self.J1, 0.0, 1e4, unit="kg m^2", allow_none=True)
+        _check("J2", self.J2, 0.0, 1e4, unit="kg m^2", allow_none=True)
+        _check("c_mesh", self.c_mesh, 0.0, 1e8, lo_open=False, unit="N s/m")
+        _check("c_bearing", self.c_bearing, 0.0, 1e9, lo_open=False, unit="N s/m")
+        _check("k_bearing", self.k_bearing, 0.0, 1e13, unit="N/m")
+        _check("c_bearing_z", self.c_bearing_z, 0.0, 1e9, lo_open=False, unit="N s/m", allow_none=True)
+        _check("k_bearing_z", self.k_bearing_z, 0.0, 1e13, unit="N/m", allow_none=True)
+        _check("mu", self.mu, 0.0, 0.5, lo_open=False, hi_open=False)
+        _check("error_amplitude", self.error_amplitude, 0.0, 1e-3, lo_open=False, hi_open=False, unit="m")
+        _check("error_phase", self.error_phase, -1e3, 1e3, unit="rad")
+        if not isinstance(self.contact_loss, (bool, np.bool_)):
+            raise ValueError(f"contact_loss={self.contact_loss!r} must be True or False")
+        _check("T1", self.T1, 0.0, 1e7, unit="N m")
+        _check("omega1", self.omega1, 0.0, 1e5, unit="rad/s")
+        _check("speed_bandwidth", self.speed_bandwidth, 0.0, 1e3, unit="Hz")
+        _check("friction_speed_scale", self.friction_speed_scale, 0.0, 1e3, hi_open=False, unit="rad/s")
+        _check("speed_damping_ratio", self.speed_damping_ratio, 0.0, 10.0, hi_open=False)
+
+    @classmethod
+    def from_gear(cls, gear, **kwargs) -> "DynamicParameters":
+        """Parameters with J1, J2 from the blanks of ``gear`` (a GearPair) unless given."""
+        kwargs.setdefault("J1", gear.blank_inertia(1))
+        kwargs.setdefault("J2", gear.blank_inertia(2))
+        return cls(**kwargs)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "DynamicParameters":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"unknown dynamic parameter(s) {unknown}; allowed: {sorted(known)}")
+        return cls(**data)
+
+    def replace(self, **changes) -> "DynamicParameters":
+        d = self.to_dict()
+        d.update(changes)
+        return DynamicParameters(**d)
+
+
+def resolve_inertias(params: DynamicParameters, table: MeshTable) -> tuple:
+    """(J1, J2) [kg m^2]: the given values, or the blank inertias of the table's gear pair.
+
+    The blank is the solid steel annulus between the bore and the reference circle
+    (GearPair.blank_inertia [5]); for the paper's set J1 = 0.0193, J2 = 1.97 kg m^2 (bores 50 mm and 317.5 mm).
+    """
+    j1, j2 = params.J1, params.J2
+    if j1 is None or j2 is None:
+        from ..geometry import GearPair  # lazy: keeps the FMU import surface small
+        if not table.gear:
+            raise ValueError("J1/J2 are None and the mesh table carries no gear parameters; "
+                             "give J1 and J2 explicitly")
+        gear = GearPair.from_dict(table.gear)
+        j1 = gear.blank_inertia(1) if j1 is None else j1
+        j2 = gear.blank_inertia(2) if j2 is None else j2
+    return float(j1), float(j2)

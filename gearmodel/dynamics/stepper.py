@@ -1,0 +1,214 @@
+"""The fixed-step exponential integrator of the 6-DOF model (:func:`advance`, used by the
+FMU), its internal step rule (:func:`internal_step`, :data:`MAX_SUBSTEPS`) and the FMUs'
+default internal step (:func:`fmu_internal_step`). numpy only; part of the FMU runtime.
+
+Stepper implementation (speed)
+------------------------------
+:func:`advance` is the third-order exponential Runge-Kutta method of Hochbruck &
+Ostermann [3] (ExpRK3, stages at c = 0, 1/3, 2/3, three mesh evaluations per step)
+with the step fixed at two table intervals at the nominal speed (or 1/omega_max, an
+accuracy bound on the mesh mode; docs/theory-dynamics.md section 4 gives the stability
+analysis and why not Cox & Matthews' ETD3RK, which grows spuriously while the teeth are
+separated). Its cost is CPython/numpy call overhead, not arithmetic, so the step is
+*fused*: x_{n+1} = phi x_n + (g0 - 3/2 g1) u_n + 3/2 g1 u_3 + c is linear in the buffer
+[x_n, u_n, u_3, T1, T2, w2], and the nonlinearity only needs delta, delta_dot, theta1
+(theta1_dot for a tooth error) of x_{n+1} and of the next step's two stages; those are
+extra rows of the same matrix (:class:`Propagator` ``step``, 36x24), with the stages'
+dependence on the not-yet-known inputs as 4x4 blocks applied in Python. One
+``np.dot(out=)`` per sub-step into two preallocated ping-pong buffers, scalar
+reads/writes through a memoryview, and for a uniform table without tooth error (the
+paper case, the FMUs) the table lookup written out and the mesh law
+(:func:`gearmodel.dynamics.mesh_law.mesh_law_scalar`) called through a local name. With
+the law written out in this loop a sub-step took about 2.4 us per 50 us sub-step, against
+1.6 us per 25 us ETD2RK sub-step before (real-time factor ~14 instead of ~11 at
+dt = T_mesh/32, ~18 instead of ~14 at dt = 1 ms; benchmarks/bench_dynamics.py), with a
+smaller error (DTE 0.027 % instead of 0.049 % of its fluctuation RMS against the
+reference); calling the one law instead adds ~0.3 us per sub-step (~10 %, three calls;
+measured against the written-out loop in one process, bit-identical results). Equal to
+the textbook form to round-off (tested).
+
+References
+----------
+.. [3] M. Hochbruck, A. Ostermann, "Explicit exponential Runge-Kutta methods for
+   semilinear parabolic problems", SIAM J. Numer. Anal. 43 (2005) 1069-1090, and
+   "Exponential integrators", Acta Numerica 19 (2010) 209-286: the third-order scheme
+   with c2 = 1/3, c3 = 2/3, b2 = 0. Compared with (not used): S. M. Cox, P. C. Matthews,
+   "Exponential time differencing for stiff systems", J. Comput. Phys. 176 (2002)
+   430-455 (ETD2RK, the previous stepper; ETD3RK).
+"""
+from __future__ import annotations
+
+import math
+import numpy as np
+
+from .mesh_law import mesh_law_scalar
+from .parameters import N_STATE
+from .propagator import _B_C, _N_BUF, _N_OUT, PreparedModel, _as_prepared
+
+#: The most internal sub-steps one call of :func:`advance` takes (under a second of CPython
+#: at 2.5-4 us per sub-step): a longer interval or a smaller internal step raises ValueError
+#: instead of running for minutes. The native FMUs allow 2,000,000 per fmi2DoStep.
+MAX_SUBSTEPS = 200_000
+
+
+def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -> tuple:
+    """(n, h): number and length of the fixed internal sub-steps for an interval dt.
+
+    h <= pm.h_max = min(two intervals of the computed table grid at the nominal speed, 1 / (2 pi f_max)),
+    f_max the highest natural frequency of the linear part, and h <= max_step.
+    h is dt / n rounded to 12 significant digits: communication steps that differ only in
+    their last bits (as importers form them, t_{n+1} - t_n) take the very same internal
+    step, so they neither rebuild the propagator nor change the result; the n sub-steps
+    then cover dt to 5e-13 relative.
+    """
+    lim = pm.h_max if max_step is None else min(pm.h_max, float(max_step))
+    n = max(1, int(math.ceil(dt / lim * (1.0 - 1e-12))))
+    return n, float(f"{dt / n:.12g}")
+
+
+#: The FMUs' default internal step, in intervals of the computed table grid at the
+#: nominal speed, for a spline-resampled table (mesh_table.resample_table) and for a table
+#: used as computed. With 1 ms communication steps and a prescribed load torque, the DTE
+#: error against the DOP853 reference then stays below 0.1 % of the DTE fluctuation RMS at
+#: every speed within +-10 % of the nominal one: 0.046 % worst (resampled, 40 sub-steps per
+#: ms for the paper case) and 0.083 % (as computed, 60 per ms). Two intervals as computed give
+#: 1.15 %: the sub-step rate folds the harmonics of the piecewise-linear table's slope jumps
+#: onto the lightly damped mesh mode (benchmarks/study_internal_step.py, study_smooth_table.py).
+FMU_STEP_INTERVALS_SMOOTH = 1.0
+FMU_STEP_INTERVALS_AS_COMPUTED = 1.0 / 1.5
+
+
+def fmu_internal_step(pm: PreparedModel) -> float:
+    """The FMUs' default ``max_internal_step`` [s] (see FMU_STEP_INTERVALS_SMOOTH), at the
+    nominal speed params.omega1, and at most :attr:`PreparedModel.h_max`."""
+    k = FMU_STEP_INTERVALS_SMOOTH if pm.n_computed != pm.n_phase else FMU_STEP_INTERVALS_AS_COMPUTED
+    return min(pm.h_max, k * pm.pitch / pm.params.omega1 / pm.n_computed)
+
+
+def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None):
+    """Integrate the model from state ``x`` at time ``t`` over one interval ``dt`` [s].
+
+    Torques T1 (input, on the pinion) and T2 (load, on the gear) [N m] are held constant.
+    With ``omega_ref`` (pinion reference speed [rad/s]) the load is speed-regulated:
+    T2 is then the feed-forward torque and x[12] the controller integrator.
+
+    ``table`` is a :class:`PreparedModel` from :func:`prepare` (fast; ``params`` may be
+    None) or a MeshTable with ``params`` (prepared on every call: slow).
+
+    Scheme: third-order exponential Runge-Kutta (ExpRK3, Hochbruck & Ostermann [3]): the
+    linear part (masses, bearings, mean mesh stiffness k0 and mesh damping) is integrated
+    exactly with precomputed matrix exponentials and phi-functions; the remainder
+    (k_e - k0) delta, contact loss, friction and torques is evaluated at x_n and at two
+    stages (t + h/3, t + 2h/3), each with the mesh phase from its own theta1. numpy only;
+    deterministic (no adaptivity, fixed sub-steps n = ceil(dt/h), h <= :func:`internal_step`;
+    more than :data:`MAX_SUBSTEPS` of them raise ValueError before any work).
+
+    Implementation: each sub-step is one 36x24 matrix-vector product
+    (:attr:`Propagator.step`) on a preallocated buffer [x, u_n, u_3, T1, T2, w2] that
+    also yields C x_{n+1} and the linear parts of the next step's stages, so the three
+    mesh evaluations per step work on four scalars (delta, delta_dot, theta1,
+    theta1_dot) read and written through a memoryview; the stage states themselves are
+    never formed. Same scheme as the textbook form (:func:`_fused_step`),
+    identical up to round-off. Returns the new state (a new array).
+    """
+    pm = _as_prepared(table, params)
+    dt = float(dt)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt={dt!r} s must be finite and > 0")
+    if max_step is not None and not (math.isfinite(max_step) and max_step > 0):
+        raise ValueError(f"max_step={max_step!r} s must be finite and > 0")
+    x = np.asarray(x, dtype=float).reshape(-1)  # copied into the work buffer below
+    if x.size != N_STATE:
+        raise ValueError(f"x must have {N_STATE} entries (layout STATE_NAMES), got {x.size}")
+    n, h = internal_step(pm, dt, max_step)
+    if n > MAX_SUBSTEPS:
+        raise ValueError(f"the interval dt={dt!r} s needs {n} internal steps of {h:.6g} s, more than the "
+                         f"limit of {MAX_SUBSTEPS} per call (MAX_SUBSTEPS); take shorter intervals or a "
+                         "larger max_step (the FMUs' max_internal_step)")
+    regulated = omega_ref is not None
+    prop = pm.propagator(h, regulated)
+    w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
+    a = np.zeros(_N_OUT)
+    b = np.empty(_N_OUT)
+    a[:N_STATE] = x
+    ma, mb = memoryview(a), memoryview(b)
+    ma[_B_C] = float(T1)
+    ma[_B_C + 1] = float(T2)
+    ma[_B_C + 2] = w2
+    va, vb = a[:_N_BUF], b[:_N_BUF]
+    np.dot(prop.init, va, out=b)
+    # ping-pong between the two buffers: (memoryview of the current one, its buffer
+    # view, the other buffer that receives x_{n+1}); the result is in ``out`` of the
+    # last sub-step (iterated, never a sequence of length n)
+    from itertools import cycle, islice
+    seq = islice(cycle(((mb, vb, a), (ma, va, b))), n)
+    out = a if n % 2 else b
+    (a00, a01, a02, a03, a10, a11, a12, a13,
+     a20, a21, a22, a23, a30, a31, a32, a33) = prop.h2
+    (b00, b01, b02, b03, b10, b11, b12, b13,
+     b20, b21, b22, b23, b30, b31, b32, b33) = prop.h31
+    (c00, c01, c02, c03, c10, c11, c12, c13,
+     c20, c21, c22, c23, c30, c31, c32, c33) = prop.h32
+    step, dot = prop.step, np.dot
+    p = pm.params
+    if pm.uniform and not p.error_amplitude:
+        # the paper case: the uniform table lookup written out, the mesh law through a local
+        # name; theta1_dot only sets the direction of sliding, mu' = mu tanh(theta1_dot / omega_f)
+        law = mesh_law_scalar(pm)
+        nph, ph0, ip = pm.n_phase, float(pm.phase[0]), 1.0 / pm.pitch
+        mu, k0, cm = p.mu, pm.k0, p.c_mesh
+        isc, tanh = 1.0 / p.friction_speed_scale, math.tanh
+        for m, src, dst in seq:
+            d, dd = m[24], m[25]                       # inputs at x_n
+            v = ((m[26] * ip - ph0) % 1.0) * nph
+            j = int(v)
+            if j >= nph:
+                j = nph - 1
+            fm, r1, r2, r3 = law(d, dd, j, v - j, mu * tanh(m[27] * isc))
+            r0 = fm - k0 * d - cm * dd
+            d = m[28] + a00 * r0 + a01 * r1 + a02 * r2 + a03 * r3   # at stage 2 (t + h/3)
+            dd = m[29] + a10 * r0 + a11 * r1 + a12 * r2 + a13 * r3
+            v = (((m[30] + a20 * r0 + a21 * r1 + a22 * r2 + a23 * r3) * ip - ph0) % 1.0) * nph
+            j = int(v)
+            if j >= nph:
+                j = nph - 1
+            mu_s = mu * tanh((m[31] + a30 * r0 + a31 * r1 + a32 * r2 + a33 * r3) * isc)
+            fm, q1, q2, q3 = law(d, dd, j, v - j, mu_s)
+            q0 = fm - k0 * d - cm * dd
+            d = (m[32] + b00 * r0 + b01 * r1 + b02 * r2 + b03 * r3      # at stage 3 (t + 2h/3)
+                 + c00 * q0 + c01 * q1 + c02 * q2 + c03 * q3)
+            dd = (m[33] + b10 * r0 + b11 * r1 + b12 * r2 + b13 * r3
+                  + c10 * q0 + c11 * q1 + c12 * q2 + c13 * q3)
+            v = (((m[34] + b20 * r0 + b21 * r1 + b22 * r2 + b23 * r3
+                   + c20 * q0 + c21 * q1 + c22 * q2 + c23 * q3) * ip - ph0) % 1.0) * nph
+            j = int(v)
+            if j >= nph:
+                j = nph - 1
+            mu_s = mu * tanh((m[35] + b30 * r0 + b31 * r1 + b32 * r2 + b33 * r3
+                              + c30 * q0 + c31 * q1 + c32 * q2 + c33 * q3) * isc)
+            fm, m[18], m[19], m[20] = law(d, dd, j, v - j, mu_s)
+            m[13] = r0
+            m[14] = r1
+            m[15] = r2
+            m[16] = r3
+            m[17] = fm - k0 * d - cm * dd
+            dot(step, src, out=dst)                    # x_{n+1} and the next stages' parts
+        return out[:N_STATE].copy()
+    f = pm.mesh_inputs()
+    for m, src, dst in seq:
+        r0, r1, r2, r3 = f(m[24], m[25], m[26], m[27])               # inputs at x_n
+        q0, q1, q2, q3 = f(m[28] + a00 * r0 + a01 * r1 + a02 * r2 + a03 * r3,   # at stage 2
+                           m[29] + a10 * r0 + a11 * r1 + a12 * r2 + a13 * r3,
+                           m[30] + a20 * r0 + a21 * r1 + a22 * r2 + a23 * r3,
+                           m[31] + a30 * r0 + a31 * r1 + a32 * r2 + a33 * r3)
+        m[17], m[18], m[19], m[20] = f(                                # at stage 3
+            m[32] + b00 * r0 + b01 * r1 + b02 * r2 + b03 * r3 + c00 * q0 + c01 * q1 + c02 * q2 + c03 * q3,
+            m[33] + b10 * r0 + b11 * r1 + b12 * r2 + b13 * r3 + c10 * q0 + c11 * q1 + c12 * q2 + c13 * q3,
+            m[34] + b20 * r0 + b21 * r1 + b22 * r2 + b23 * r3 + c20 * q0 + c21 * q1 + c22 * q2 + c23 * q3,
+            m[35] + b30 * r0 + b31 * r1 + b32 * r2 + b33 * r3 + c30 * q0 + c31 * q1 + c32 * q2 + c33 * q3)
+        m[13] = r0
+        m[14] = r1
+        m[15] = r2
+        m[16] = r3
+        dot(step, src, out=dst)                                      # x_{n+1}
+    return out[:N_STATE].copy()
