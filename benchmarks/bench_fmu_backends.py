@@ -6,7 +6,8 @@ Builds both FMUs of the paper case, then measures in interleaved rounds (every r
 runs every case once, so a change of the shared machine's load hits all cases alike)
 and reports the median wall time and real-time factor (simulated / wall time) of:
 
-* ``FMU2Slave loop``  fmpy's FMU2Slave: one doStep and one getReal of all 16 outputs per step;
+* ``FMU2Slave loop``  fmpy's FMU2Slave: one doStep and one getReal of all 16 outputs per step
+                      (the loop is timed; instantiation and initialization are not);
 * ``simulate_fmu``    fmpy.simulate_fmu (extraction, instantiation and recording included);
 * ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds;
                       the stepping is timed, not the execution's set-up);
@@ -46,11 +47,14 @@ def fmpy_loop(path, md, unzip, n, h):
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     fmu.exitInitializationMode()
+    t0 = time.perf_counter()   # the stepping loop only (instantiation reads and checks the table)
     for k in range(n):
         fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
         fmu.getReal(outputs)
+    wall = time.perf_counter() - t0
     fmu.terminate()
     fmu.freeInstance()
+    return wall
 
 
 def libcosim_run(path, n, h):

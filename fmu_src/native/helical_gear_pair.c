@@ -662,12 +662,14 @@ int model_initial_state(Model *m, const double *values, double *x, char *msg, si
  * three mesh evaluations run: it is off the sub-step's critical path. */
 HOT_INLINE void state_share(const double *M, const double *bias, const double *x, double *acc) {
     double a1[NROW];
+    const double *first0 = M, *first1 = M + 7 * NROW;
     int i, j;
+    /* the first column of each partial sum initialises it (no zeroing pass, same rounding) */
     for (i = 0; i < NROW; i++) {
-        acc[i] = bias[i];
-        a1[i] = 0.0;
+        acc[i] = bias[i] + first0[i] * x[0];
+        a1[i] = first1[i] * x[7];
     }
-    for (j = 0; j < 6; j++) {   /* two partial sums: 7 and 6 columns */
+    for (j = 1; j < 6; j++) {   /* two partial sums: 7 and 6 columns */
         const double *c0 = M + j * NROW, *c1 = M + (j + 7) * NROW;
         const double v0 = x[j], v1 = x[j + 7];
         for (i = 0; i < NROW; i++) {
