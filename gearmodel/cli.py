@@ -8,6 +8,7 @@ import json
 import sys
 
 from .cli_args import OneLineParser, number
+from .fmu_contract import PAPER_SPEED, PAPER_TORQUE
 from .friction import PAPER_CASE_MU
 
 #: Shared with gearmodel.load_sharing (kept literal: importing it here would load numpy for --help).
@@ -29,7 +30,7 @@ def _add_gear_options(p):
                         "within their physical ranges (e.g. normal_module in [5e-5, 0.1] m, youngs_modulus in "
                         "[5e8, 1e12] Pa, density in [500, 25000] kg/m^3; see gearmodel.geometry.GearPair); "
                         "default: the paper's gear set")
-    p.add_argument("--torque", type=number("torque", 0.0, unit="N m"), default=1000.0,
+    p.add_argument("--torque", type=number("torque", 0.0, unit="N m"), default=PAPER_TORQUE,
                    help="nominal pinion torque T1 [N m] (default 1000), at most the gear set's validity limit "
                         "(nominal Hertz pressure at the pitch point <= 0.02 E*: 15.7 kN m for the paper's set)")
     p.add_argument("--slices", type=number("slices", 4, 100000, integer=True, lo_open=False), default=64,
@@ -196,7 +197,7 @@ def build_parser():
                    help="dynamic oil viscosity for iso14179 [Pa s] (default 0.03)")
     p.add_argument("--roughness", type=number("roughness", 0.0, unit="µm"), default=0.5,
                    help="mean surface roughness Ra for iso14179 [µm] (default 0.5)")
-    p.add_argument("--speed", type=number("speed", 0.0, unit="rad/s"), default=31.56,
+    p.add_argument("--speed", type=number("speed", 0.0, unit="rad/s"), default=PAPER_SPEED,
                    help="pinion speed for iso14179 [rad/s] (default 31.56 = P/T1 of the paper)")
     _add_gear_options(p)
     p.set_defaults(func=_cmd_report)

@@ -9,6 +9,8 @@ import argparse
 import math
 import sys
 
+from .fmu_contract import check_range
+
 
 class OneLineParser(argparse.ArgumentParser):
     """ArgumentParser whose errors are one line on stderr with exit code 2 (no usage dump)."""
@@ -18,17 +20,11 @@ class OneLineParser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def _range_text(lo, hi, lo_open, hi_open, unit):
-    lb, rb = ("(" if lo_open else "["), (")" if hi_open or math.isinf(hi) else "]")
-    return f"{lb}{lo:g}, {hi:g}{rb}" + (f" {unit}" if unit else "")
-
-
 def _check(name, text, value, lo, hi, unit, lo_open, hi_open):
-    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and \
-        (value < hi if hi_open else value <= hi)
-    if not ok:
-        raise argparse.ArgumentTypeError(
-            f"{name}={text} is outside the allowed range {_range_text(lo, hi, lo_open, hi_open, unit)}")
+    try:
+        check_range(name, value, lo, hi, unit, lo_open, hi_open, shown=text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def number(name: str, lo: float = -math.inf, hi: float = math.inf, unit: str = "", integer: bool = False,

@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from .compliance import hertz_compliance
+from .fmu_contract import PAPER_TORQUE, check_range
 from .geometry import GearPair
 from .load_sharing import MeshOptions, material_of, path_compliance
 
@@ -50,7 +51,7 @@ def reference_load(gear: GearPair, torque: float) -> float:
     return f_n / l_mean
 
 
-def deformation_along_path(gear: GearPair = GearPair(), mu: float = 0.1, torque: float = 1000.0,
+def deformation_along_path(gear: GearPair = GearPair(), mu: float = 0.1, torque: float = PAPER_TORQUE,
                            options: MeshOptions = MeshOptions(), n_points: int = 401,
                            load: float | None = None) -> dict:
     """Deformation of a tooth pair along the path of contact, with and without friction.
@@ -68,8 +69,7 @@ def deformation_along_path(gear: GearPair = GearPair(), mu: float = 0.1, torque:
     the pitch point), ``jump_percent`` (of delta_0 there), ``jump_torque`` [m] and
     ``max_dev_away`` [m] (largest |delta_mu - delta_0| farther than 0.1 from xi_C).
     """
-    if not (math.isfinite(mu) and 0 <= mu <= 0.5):
-        raise ValueError(f"mu={mu!r} is outside the allowed range [0, 0.5]")
+    check_range("mu", mu, 0.0, 0.5, lo_open=False, hi_open=False)
     q = reference_load(gear, torque) if load is None else float(load)
     q_max = reference_load(gear, gear.max_torque)
     if not (math.isfinite(q) and 0 < q <= q_max):

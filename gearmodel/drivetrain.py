@@ -38,6 +38,7 @@ from gearmodel import fmu_build
 from gearmodel.components import (COMMON_SOURCE, COMPONENT_DIR, COMPONENTS,  # noqa: F401
                                   build_component_fmu, build_component_fmus)
 from gearmodel.cosim import INITIAL_INPUTS, Assembly, Instance, initial_outputs, simulate  # noqa: F401
+from gearmodel.fmu_contract import PAPER_SPEED, PAPER_TORQUE, check_range
 
 
 # ============================================================================ the gear FMU, via the library
@@ -105,13 +106,7 @@ def _check_step(gear: GearInfo, step: float, what: str) -> None:
                          f"(use step <= {MAX_STEP_FREQUENCY / f:.3g} s)")
 
 def _positive(obj, name, lo=0.0, hi=math.inf, unit="", lo_open=True):
-    value = getattr(obj, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name}={value!r} must be a number")
-    ok = math.isfinite(value) and (value > lo if lo_open else value >= lo) and value < hi
-    if not ok:
-        raise ValueError(f"{name}={value!r} {unit} is outside the allowed range "
-                         f"{'(' if lo_open else '['}{lo}, {hi})".replace("  ", " "))
+    check_range(name, getattr(obj, name), lo, hi, unit, lo_open)
 
 
 @dataclass(frozen=True)
@@ -185,8 +180,8 @@ class DrivetrainParameters:
     the mesh mode, and a damper torque fed back one step late excites it.
     """
 
-    omega1: float = 31.56
-    torque: float = 1000.0
+    omega1: float = PAPER_SPEED
+    torque: float = PAPER_TORQUE
     motor: MotorParameters = MotorParameters()
     input_shaft: ShaftParameters = ShaftParameters(2e4, 10.0)
     output_shaft: ShaftParameters = ShaftParameters(2e5, 100.0)

@@ -22,10 +22,61 @@ References
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 INPUT, PARAMETER, OUTPUT = "input", "parameter", "output"
 INF = math.inf
+
+# ============================================================================ the paper's constants
+#: The reference paper's operating point and dynamic parameters, defined once (used by
+#: :class:`gearmodel.dynamics.DynamicParameters`, the mesh table, the drivetrain and the
+#: paper case; here because this module is stdlib-only and bundled into the FMUs).
+#: Power P [W] and pinion torque T1 [N m]; the pinion speed is omega1 = P / T1 [rad/s].
+PAPER_POWER = 31.56e3
+PAPER_TORQUE = 1000.0
+PAPER_SPEED = PAPER_POWER / PAPER_TORQUE
+#: Mass of pinion and gear [kg], mesh damping [N s/m], bearing damping [N s/m] and
+#: bearing stiffness [N/m].
+PAPER_MASS = 42.2
+PAPER_MESH_DAMPING = 250.0
+PAPER_BEARING_DAMPING = 1.53e4
+PAPER_BEARING_STIFFNESS = 5e8
+
+
+# ============================================================================ the range check
+def range_text(lo, hi, lo_open=True, hi_open=True, unit="") -> str:
+    """``(lo, hi] unit``: the interval, ``(``/``)`` for an open or infinite bound."""
+    lb = "(" if lo_open or math.isinf(lo) else "["
+    rb = ")" if hi_open or math.isinf(hi) else "]"
+    return f"{lb}{lo:g}, {hi:g}{rb} {unit}".rstrip()
+
+
+def in_range(value, lo, hi, lo_open=True, hi_open=True) -> bool:
+    """True if the float ``value`` is finite and within lo..hi (bounds excluded if open)."""
+    v = float(value)
+    return (math.isfinite(v) and (v > lo if lo_open else v >= lo)
+            and (v < hi if hi_open else v <= hi))
+
+
+def check_range(name, value, lo, hi, unit="", lo_open=True, hi_open=True, shown=None) -> None:
+    """The one range check of the library: ValueError ``name=value unit is outside the
+    allowed range [lo, hi] unit`` unless ``value`` is a finite real number within lo..hi.
+
+    ``shown`` replaces ``value unit`` in the message (default ``repr(value)`` and the unit). A value
+    that is not a real number (a bool, a string, None) gives ``name=value must be a real
+    number``.
+    """
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name}={value!r} must be a real number")
+    try:
+        ok = in_range(value, lo, hi, lo_open, hi_open)
+    except OverflowError:  # an integer beyond the float range
+        ok = False
+    if not ok:
+        text = f"{value!r} {unit}".rstrip() if shown is None else shown
+        raise ValueError(f"{name}={text} is outside the allowed range "
+                         f"{range_text(lo, hi, lo_open, hi_open, unit)}")
 
 
 @dataclass(frozen=True)
@@ -54,16 +105,12 @@ class Variable:
         return "fixed" if self.causality == PARAMETER else "continuous"
 
     def range_text(self) -> str:
-        lb = "(" if self.lo_open else "["
-        rb = ")" if self.hi_open else "]"
-        return f"{lb}{self.lo:g}, {self.hi:g}{rb} {self.unit}".rstrip()
+        return range_text(self.lo, self.hi, self.lo_open, self.hi_open, self.unit)
 
     def problem(self, value) -> str | None:
         """None if ``value`` is allowed, else a message naming the variable, value and range."""
         v = float(value)
-        bad = (not math.isfinite(v) or (v <= self.lo if self.lo_open else v < self.lo)
-               or (v >= self.hi if self.hi_open else v > self.hi))
-        if bad:
+        if not in_range(v, self.lo, self.hi, self.lo_open, self.hi_open):
             return f"{self.causality} {self.name}={v!r} is outside the allowed range {self.range_text()}"
         return None
 

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .fmu_contract import check_range
 from .geometry import GearPair
 
 PAPER_CASE_MU = 0.05
@@ -109,8 +110,7 @@ class FrictionModel:
     def __post_init__(self) -> None:
         if self.kind not in ("constant", "iso14179"):
             raise ValueError(f"friction kind={self.kind!r} is not one of 'constant', 'iso14179'")
-        if not (math.isfinite(self.mu) and 0.0 <= self.mu <= 0.5):
-            raise ValueError(f"mu={self.mu!r} is outside the allowed range [0, 0.5]")
+        check_range("mu", self.mu, 0.0, 0.5, lo_open=False, hi_open=False)
         for name in ("viscosity", "roughness", "lubricant_factor"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):

@@ -34,6 +34,8 @@ from functools import cached_property
 
 import numpy as np
 
+from .fmu_contract import check_range
+
 
 def involute(alpha):
     """Involute function inv(alpha) = tan(alpha) - alpha [1]."""
@@ -85,13 +87,7 @@ def _check_finite(name: str, value) -> None:
 
 def _check_range(name: str, value, lo, hi, lo_open=True, hi_open=True, unit="") -> None:
     _check_finite(name, value)
-    v = float(value)
-    bad_lo = v <= lo if lo_open else v < lo
-    bad_hi = v >= hi if hi_open else v > hi
-    if bad_lo or bad_hi:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ValueError(f"{name}={v!r}{unit} is outside the allowed range {lb}{lo:g}, {hi:g}{rb}{unit}")
+    check_range(name, float(value), lo, hi, unit, lo_open, hi_open)
 
 
 #: Root radius over rim inner radius of the paper case's blanks (pinion, gear): the
@@ -111,6 +107,21 @@ DENSITY_RANGE = (500.0, 25000.0)
 #: the contact half-width is then 2 x 0.02 = 4 % of the radius of curvature R, the end of
 #: Hertz's small-strain theory). See :attr:`GearPair.max_torque`.
 HERTZ_PRESSURE_LIMIT = 0.02
+
+
+class _OfGear:
+    """Read-only attribute ``<method><gear>`` of a :class:`GearPair`, the value of
+    ``self.<method>(gear)`` (e.g. ``pitch_radius1 = pitch_radius(1)``)."""
+
+    def __init__(self, gear: int):
+        self.gear = gear
+
+    def __set_name__(self, owner, name):
+        self.method = name[:-1]
+        self.__doc__ = f"{self.method}({self.gear}) [m]"
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else getattr(obj, self.method)(self.gear)
 
 
 @dataclass(frozen=True)
@@ -185,20 +196,20 @@ class GearPair:
             if int(v) < 6:
                 raise ValueError(f"{name}={v!r} is outside the allowed range [6, inf) teeth")
             object.__setattr__(self, name, int(v))
-        _check_range("normal_module", self.normal_module, *MODULE_RANGE, False, False, unit=" m")
+        _check_range("normal_module", self.normal_module, *MODULE_RANGE, False, False, unit="m")
         _check_range("normal_pressure_angle", self.normal_pressure_angle,
-                     math.radians(10.0), math.radians(35.0), unit=" rad")
+                     math.radians(10.0), math.radians(35.0), unit="rad")
         _check_range("helix_angle", self.helix_angle, 0.0, math.radians(45.0),
-                     lo_open=False, hi_open=False, unit=" rad")
-        _check_range("face_width", self.face_width, 0.0, 10.0, unit=" m")
+                     lo_open=False, hi_open=False, unit="rad")
+        _check_range("face_width", self.face_width, 0.0, 10.0, unit="m")
         _check_range("x1", self.x1, -1.0, 1.5, False, False)
         _check_range("x2", self.x2, -1.0, 1.5, False, False)
         _check_range("addendum_coeff", self.addendum_coeff, 0.0, 2.0)
         _check_range("dedendum_coeff", self.dedendum_coeff, 0.0, 2.5)
         _check_range("root_radius_coeff", self.root_radius_coeff, 0.0, 1.0, False)
-        _check_range("youngs_modulus", self.youngs_modulus, *YOUNGS_MODULUS_RANGE, False, False, unit=" Pa")
+        _check_range("youngs_modulus", self.youngs_modulus, *YOUNGS_MODULUS_RANGE, False, False, unit="Pa")
         _check_range("poisson_ratio", self.poisson_ratio, 0.0, 0.5)
-        _check_range("density", self.density, *DENSITY_RANGE, False, False, unit=" kg/m^3")
+        _check_range("density", self.density, *DENSITY_RANGE, False, False, unit="kg/m^3")
         # The rack's straight flank must reach the base circle tangency depth, otherwise
         # the rack tip fillet removes involute material (undercut) [3].
         for i in (1, 2):
@@ -300,37 +311,11 @@ class GearPair:
     def bore_radius(self, gear: int) -> float:
         return (self.bore_diameter1 if gear == 1 else self.bore_diameter2) / 2.0
 
-    @property
-    def pitch_radius1(self) -> float:
-        return self.pitch_radius(1)
-
-    @property
-    def pitch_radius2(self) -> float:
-        return self.pitch_radius(2)
-
-    @property
-    def base_radius1(self) -> float:
-        return self.base_radius(1)
-
-    @property
-    def base_radius2(self) -> float:
-        return self.base_radius(2)
-
-    @property
-    def tip_radius1(self) -> float:
-        return self.tip_radius(1)
-
-    @property
-    def tip_radius2(self) -> float:
-        return self.tip_radius(2)
-
-    @property
-    def root_radius1(self) -> float:
-        return self.root_radius(1)
-
-    @property
-    def root_radius2(self) -> float:
-        return self.root_radius(2)
+    #: r, r_b, r_a, r_f of pinion (1) and gear (2) [m]: ``pitch_radius1`` = ``pitch_radius(1)`` etc.
+    pitch_radius1, pitch_radius2 = _OfGear(1), _OfGear(2)
+    base_radius1, base_radius2 = _OfGear(1), _OfGear(2)
+    tip_radius1, tip_radius2 = _OfGear(1), _OfGear(2)
+    root_radius1, root_radius2 = _OfGear(1), _OfGear(2)
 
     @cached_property
     def centre_distance(self) -> float:

@@ -51,6 +51,7 @@ import numpy as np
 
 from .compliance import (SAINSOT_RANGE, Material, beam_compliance, foundation_compliance, hertz_compliance,
                          sainsot_arguments)
+from .fmu_contract import PAPER_TORQUE
 from .geometry import GearPair, short_repr
 from .tooth_profile import tooth_profile
 
@@ -362,7 +363,7 @@ def solve_load_sharing(gear: GearPair, grid: ContactGrid, comp: PathCompliance, 
     }
 
 
-def load_distribution(gear: GearPair = GearPair(), phase: float = 0.0, torque: float = 1000.0,
+def load_distribution(gear: GearPair = GearPair(), phase: float = 0.0, torque: float = PAPER_TORQUE,
                       mu: float = 0.0, options: MeshOptions = MeshOptions()) -> dict:
     """Contact points and load along the contact lines at one mesh position.
 

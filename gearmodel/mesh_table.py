@@ -45,6 +45,8 @@ from types import MappingProxyType
 
 import numpy as np
 
+from .fmu_contract import PAPER_TORQUE
+
 FORMAT_NAME = "gearmodel-mesh-table"
 FORMAT_VERSION = 1
 
@@ -303,7 +305,7 @@ def table_from_bytes(raw: bytes, source: str = "<bytes>", expected_hash: str | N
     return table
 
 
-def mesh_stiffness_table(gear=None, options=None, torque: float = 1000.0) -> MeshTable:
+def mesh_stiffness_table(gear=None, options=None, torque: float = PAPER_TORQUE) -> MeshTable:
     """Build the friction-modulated mesh-stiffness table of ``gear`` at pinion torque ``torque``.
 
     Parameters

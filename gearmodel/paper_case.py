@@ -23,6 +23,8 @@ import time
 
 import numpy as np
 
+from .fmu_contract import PAPER_SPEED
+
 OUTPUTS = ("y1", "z1", "theta1", "y2", "z2", "theta2", "omega1", "omega2", "F_mesh", "dte", "k_mesh")
 
 
@@ -191,7 +193,7 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
     from .report import write_report
 
     gear = GearPair()
-    t_mesh = 2 * math.pi / (31.56 * gear.z1)
+    t_mesh = 2 * math.pi / (PAPER_SPEED * gear.z1)
     if not (math.isfinite(duration) and duration >= 8 * t_mesh):
         raise ValueError(f"duration={duration!r} s must be at least eight mesh cycles ({8 * t_mesh:.4g} s): "
                          "four to settle and four to plot")
@@ -208,7 +210,7 @@ def run_paper_case(out_dir: str = "results", mu: float = 0.05, duration: float =
     wall = time.perf_counter() - t0
     if bar is not None:
         bar.close()
-    omega1 = 31.56
+    omega1 = PAPER_SPEED
     settle = min(20 * 2 * math.pi / (omega1 * gear.z1), 0.5 * duration)
     summ = fmu_summary(res, gear.z1, gear.z2, settle, wall, duration)
     summ["mu"] = mu

@@ -24,6 +24,7 @@ import numpy as np
 
 from . import iso6336
 from .deformation import deformation_along_path
+from .fmu_contract import PAPER_TORQUE
 from .friction import PAPER_CASE_MU
 from .geometry import GearPair
 from .load_sharing import MeshOptions, load_distribution
@@ -73,7 +74,7 @@ def _progress(iterable, desc):
     return tqdm(iterable, desc=desc, leave=False, disable=None)  # None: off when not a terminal
 
 
-def paper_summary(gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU, torque: float = 1000.0,
+def paper_summary(gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU, torque: float = PAPER_TORQUE,
                   options: MeshOptions = MeshOptions(), friction_model: str = "constant") -> dict:
     """All numbers of the paper reproduction (SI inside, reported units in the keys).
 
@@ -268,7 +269,7 @@ def write_figures(s: dict, out_dir: str) -> list:
 
 
 def write_report(out_dir: str, gear: GearPair = GearPair(), mu: float = PAPER_CASE_MU,
-                 torque: float = 1000.0, options: MeshOptions = MeshOptions(), figures: bool = True,
+                 torque: float = PAPER_TORQUE, options: MeshOptions = MeshOptions(), figures: bool = True,
                  friction_model: str = "constant") -> dict:
     """Write summary.json, comparison.md and (if ``figures``) the PNG figures to ``out_dir``."""
     os.makedirs(out_dir, exist_ok=True)

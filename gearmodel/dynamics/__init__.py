@@ -98,13 +98,15 @@ from __future__ import annotations
 
 # The FMU runtime: gearmodel.fmu_build bundles these modules, and this file with the last
 # statement (the analysis module's names; not in the FMU) replaced by a comment.
-from .parameters import (N_STATE, PAPER_POWER, PAPER_TORQUE, STATE_NAMES, STATE_UNITS, DynamicParameters,
-                         _check, resolve_inertias)
-from .propagator import (_B_C, _B_S2, _B_S3, _B_U, _B_U3, _B_Y, _N_BUF, _N_OUT, _PADE6, N_INPUT, PreparedModel,
-                         Propagator, _as_prepared, _fused_step, _make_propagator, _output_matrix, _phi_blocks,
-                         _system_matrices, expm, prepare)
-from .mesh_law import (_input_function, _mesh_arrays, _mesh_inputs, _mesh_scalar, _tooth_error, mesh_forces,
-                       mesh_law_array, mesh_law_scalar, mesh_output_values, mesh_outputs, phase_interval)
+from .parameters import (N_STATE, PAPER_BEARING_DAMPING, PAPER_BEARING_STIFFNESS, PAPER_MASS, PAPER_MESH_DAMPING,
+                         PAPER_POWER, PAPER_SPEED, PAPER_TORQUE, STATE_NAMES, STATE_UNITS, DynamicParameters, _check,
+                         resolve_inertias)
+from .propagator import (_B_C, _B_S2, _B_S3, _B_U, _B_U3, _B_Y, _N_BUF, _N_OUT, _PADE6, B_C, B_S2, B_S3, B_U, B_U3,
+                         B_Y, N_BUF, N_INPUT, N_OUT, PreparedModel, Propagator, _as_prepared, _fused_step,
+                         _make_propagator, _output_matrix, _phi_blocks, _system_matrices, as_prepared, expm, prepare)
+from .mesh_law import (_input_function, _mesh_arrays, _mesh_inputs, _mesh_scalar, _tooth_error, make_mesh_inputs,
+                       mesh_forces, mesh_law_array, mesh_law_scalar, mesh_output_values, mesh_outputs, mesh_scalar,
+                       phase_interval)
 from .stepper import (FMU_STEP_INTERVALS_AS_COMPUTED, FMU_STEP_INTERVALS_SMOOTH, MAX_SUBSTEPS, advance,
                       fmu_internal_step, internal_step)
 from .statics import mean_load_torque, quasi_static_load, static_equilibrium

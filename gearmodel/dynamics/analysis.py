@@ -10,15 +10,7 @@ the FMU's code and GUID unchanged).
 
 References
 ----------
-.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
-   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
-   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
-.. [2] A. Kahraman, "Dynamic analysis of a multi-mesh helical gear train",
-   J. Mech. Des. 116 (1994) 706-712: mesh deflection projected on the tooth normal,
-   F_y = F cos beta_b, F_z = F sin beta_b (consistent single-spring form).
-.. [6] M. Vaishya, R. Singh, "Sliding friction-induced non-linearity and parametric
-   effects in gear dynamics", J. Sound Vib. 248 (2001) 671-694: friction direction
-   sgn(sliding velocity), smoothed for numerical integration.
+[1], [2], [6]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
@@ -26,8 +18,8 @@ import math
 
 import numpy as np
 
-from .mesh_law import _mesh_scalar, mesh_forces
-from .propagator import PreparedModel, _as_prepared
+from .mesh_law import mesh_forces, mesh_scalar
+from .propagator import PreparedModel, as_prepared
 
 
 def load_torque(x, T2, pm: PreparedModel, omega_ref=None):
@@ -61,7 +53,7 @@ def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated):
     reference integrator (about 20x cheaper per call than the vectorised form)."""
     p = pm.params
     mu = p.mu * math.tanh(s[8] / p.friction_speed_scale)
-    f, q_n, q_l1, q_l2 = _mesh_scalar(pm, s, mu)[:4]  # F, mu' F fric_n, mu' F fric_l1, mu' F fric_l2
+    f, q_n, q_l1, q_l2 = mesh_scalar(pm, s, mu)[:4]  # F, mu' F fric_n, mu' F fric_l1, mu' F fric_l2
     cb, sb = pm.cb, pm.sb
     kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
     cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
@@ -93,7 +85,7 @@ def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
     """
     from scipy.integrate import solve_ivp  # lazy: the stepper needs numpy only
 
-    pm = _as_prepared(table, params)
+    pm = as_prepared(table, params)
     t_eval = np.asarray(t_eval, dtype=float)
     if atol is None:
         atol = np.array([1e-13, 1e-13, 1e-12, 1e-13, 1e-13, 1e-12,

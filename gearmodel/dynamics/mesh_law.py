@@ -17,22 +17,14 @@ w = fric_n [cb, sb, 0, -cb, -sb, 0] + fric_l1 [0, 0, -1, 0, 0, 0] + fric_l2 [0, 
 
 The law exists here once, in two forms with the same arithmetic: :func:`mesh_law_scalar` (one
 scalar function of the approach, its rate, the table interval/weight and mu'; the
-stepper's fused loop, :func:`_mesh_inputs`, :func:`_mesh_scalar` and through it
+stepper's fused loop, :func:`make_mesh_inputs`, :func:`mesh_scalar` and through it
 :func:`mesh_output_values` and the reference right-hand side call it) and
 :func:`mesh_law_array` (its vectorised wrapper; :func:`mesh_forces` and through it
 :func:`mesh_outputs`, ``rhs`` and the energy balance). Part of the FMU runtime.
 
 References
 ----------
-.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
-   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
-   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
-.. [2] A. Kahraman, "Dynamic analysis of a multi-mesh helical gear train",
-   J. Mech. Des. 116 (1994) 706-712: mesh deflection projected on the tooth normal,
-   F_y = F cos beta_b, F_z = F sin beta_b (consistent single-spring form).
-.. [6] M. Vaishya, R. Singh, "Sliding friction-induced non-linearity and parametric
-   effects in gear dynamics", J. Sound Vib. 248 (2001) 671-694: friction direction
-   sgn(sliding velocity), smoothed for numerical integration.
+[1], [2], [6]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
@@ -59,14 +51,11 @@ def mesh_law_scalar(pm: PreparedModel):
     when d <= 0 or F < 0; the friction terms are mu' F fric_n [N], mu' F fric_l1 and
     mu' F fric_l2 [N m] (the module docstring). Floats in, a tuple of floats out.
     """
-    law = pm._cache.get("mesh_law")
-    if law is None:
-        law = pm._cache["mesh_law"] = _make_mesh_law(pm)
-    return law
+    return pm.cached("mesh_law", _make_mesh_law)
 
 
 def _make_mesh_law(pm: PreparedModel):
-    (kv, kd), (nv, nd), (av, ad), (bv, bd) = pm._lists   # values and forward differences
+    (kv, kd), (nv, nd), (av, ad), (bv, bd) = pm.lists   # values and forward differences
     cm, cl = pm.params.c_mesh, pm.params.contact_loss
 
     def mesh_force(d, d_dot, i, w, mu):
@@ -95,10 +84,7 @@ def phase_interval(pm: PreparedModel):
     """The scalar table lookup of model ``pm`` (cached): ``lookup(pos) -> (i, w)``, the
     interval i and weight w of the mesh position pos = theta1 / pitch (periodic, any real
     pos) on the table's phase grid (uniform: O(1); otherwise a binary search)."""
-    lookup = pm._cache.get("phase_interval")
-    if lookup is None:
-        lookup = pm._cache["phase_interval"] = _make_phase_interval(pm)
-    return lookup
+    return pm.cached("phase_interval", _make_phase_interval)
 
 
 def _make_phase_interval(pm: PreparedModel):
@@ -132,7 +118,7 @@ def _tooth_error(p: DynamicParameters, pos, theta1_dot, pitch) -> tuple:
 
 
 # ---------------------------------------------------------------------------- scalar forms
-def _mesh_inputs(pm: PreparedModel):
+def make_mesh_inputs(pm: PreparedModel):
     """Scalar varying inputs of the exponential integrator.
 
     Returns f(delta, delta_dot, theta1, theta1_dot) -> (r, mu' F fric_n, mu' F fric_l1,
@@ -165,7 +151,7 @@ def _input_function(pm: PreparedModel):
 
     Returns f(s) -> array (r, mu F fric_n, mu F fric_l1, mu F fric_l2) for a state
     given as a list of 13 floats, r = F - k0 delta - c_m delta_dot; delta, delta_dot
-    from s, then :func:`_mesh_inputs` (the function the stepper uses; checked against
+    from s, then :func:`make_mesh_inputs` (the function the stepper uses; checked against
     :func:`mesh_forces` in the tests).
     """
     f = pm.mesh_inputs()
@@ -178,7 +164,7 @@ def _input_function(pm: PreparedModel):
     return full
 
 
-def _mesh_scalar(pm: PreparedModel, s, mu) -> tuple:
+def mesh_scalar(pm: PreparedModel, s, mu) -> tuple:
     """The mesh law at state ``s`` (a sequence of 13 floats) with friction coefficient
     ``mu`` (mu', signed): (F, mu F fric_n, mu F fric_l1, mu F fric_l2, i, w), i and w
     the table interval and weight of the state's mesh phase. The scalar counterpart of
@@ -195,14 +181,18 @@ def _mesh_scalar(pm: PreparedModel, s, mu) -> tuple:
     return mesh_law_scalar(pm)(d, dd, i, w, mu) + (i, w)
 
 
+# the former private names, still exported by the package
+_mesh_inputs, _mesh_scalar = make_mesh_inputs, mesh_scalar
+
+
 def mesh_output_values(x, pm: PreparedModel) -> tuple:
     """(F_mesh [N], dte [m], k_mesh [N/m], friction_power [W]) of one state ``x``: the
     scalar fast path of :func:`mesh_outputs` (same equations, about 50x cheaper per
     call), for the FMU's outputs after every communication step."""
     s = x.tolist() if isinstance(x, np.ndarray) else list(x)
     mu = pm.params.mu * math.tanh(s[8] / pm.params.friction_speed_scale)
-    f, _, _, _, i, w = _mesh_scalar(pm, s, mu)
-    (kv, kd), (nv, nd), (av, ad), (bv, bd) = pm._lists
+    f, _, _, _, i, w = mesh_scalar(pm, s, mu)
+    (kv, kd), (nv, nd), (av, ad), (bv, bd) = pm.lists
     cb, sb = pm.cb, pm.sb
     delta = cb * (s[0] - s[3]) + sb * (s[1] - s[4]) + cb * (pm.rb1 * s[2] - pm.rb2 * s[5])
     # -Q_fric . qdot of the law's friction terms, factored as mu' F (...)
@@ -262,9 +252,9 @@ def mesh_outputs(x, table, params: DynamicParameters | None = None) -> dict:
     + sb (z1_dot - z2_dot))); its rotational part is Sigma mu N_i |v_s,i| >= 0), ``e`` [m].
     mu' = mu tanh(theta1_dot / friction_speed_scale) carries the direction of sliding.
     """
-    from .propagator import _as_prepared  # here: the propagator module imports this one
+    from .propagator import as_prepared  # here: the propagator module imports this one
 
-    pm = _as_prepared(table, params)
+    pm = as_prepared(table, params)
     x = np.asarray(x, dtype=float)
     m, (qn, q1, q2) = _mesh_arrays(x, pm)
     f = m["F"]

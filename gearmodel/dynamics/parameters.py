@@ -4,19 +4,18 @@ gear-blank inertias (:func:`resolve_inertias`, [5]). Part of the FMU runtime.
 
 References
 ----------
-.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
-   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
-   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
-.. [5] G. Niemann, H. Winter, Maschinenelemente II, Springer 1989: polar moment of a
-   solid disc blank (via gearmodel.geometry.GearPair.blank_inertia).
+[1], [5]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+# The paper's constants (PAPER_POWER [W], PAPER_TORQUE [N m], omega1 = P / T1, ...) are defined
+# once in gearmodel.fmu_contract (stdlib-only, bundled into the FMU) and exported here.
+from ..fmu_contract import (PAPER_BEARING_DAMPING, PAPER_BEARING_STIFFNESS, PAPER_MASS,  # noqa: F401
+                            PAPER_MESH_DAMPING, PAPER_POWER, PAPER_SPEED, PAPER_TORQUE, check_range)
 from ..mesh_table import MeshTable
 
 #: Number of state variables: q (6), qdot (6), speed-controller integrator (1).
@@ -26,22 +25,11 @@ STATE_NAMES = ("y1", "z1", "theta1", "y2", "z2", "theta2",
                "y1_dot", "z1_dot", "theta1_dot", "y2_dot", "z2_dot", "theta2_dot", "xi")
 STATE_UNITS = ("m", "m", "rad", "m", "m", "rad", "m/s", "m/s", "rad/s", "m/s", "m/s", "rad/s", "rad")
 
-#: The paper's power [W]; omega1 = P / T1.
-PAPER_POWER = 31.56e3
-PAPER_TORQUE = 1000.0
-
 
 def _check(name, value, lo, hi, lo_open=True, hi_open=True, unit="", allow_none=False):
     if value is None and allow_none:
         return
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}={value!r} must be a real number")
-    v = float(value)
-    bad = (not math.isfinite(v)) or (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
-    if bad:
-        lb = "(" if lo_open else "["
-        rb = ")" if hi_open else "]"
-        raise ValueError(f"{name}={value!r} {unit} is outside the allowed range {lb}{lo}, {hi}{rb} {unit}".replace("  ", " "))
+    check_range(name, value, lo, hi, unit, lo_open, hi_open)
 
 
 @dataclass(frozen=True)
@@ -95,13 +83,13 @@ class DynamicParameters:
         backward, and friction vanishes at standstill instead of chattering.
     """
 
-    m1: float = 42.2
-    m2: float = 42.2
+    m1: float = PAPER_MASS
+    m2: float = PAPER_MASS
     J1: float | None = None
     J2: float | None = None
-    c_mesh: float = 250.0
-    c_bearing: float = 1.53e4
-    k_bearing: float = 5e8
+    c_mesh: float = PAPER_MESH_DAMPING
+    c_bearing: float = PAPER_BEARING_DAMPING
+    k_bearing: float = PAPER_BEARING_STIFFNESS
     c_bearing_z: float | None = None
     k_bearing_z: float | None = None
     mu: float = 0.05
@@ -109,7 +97,7 @@ class DynamicParameters:
     error_phase: float = 0.0
     contact_loss: bool = True
     T1: float = PAPER_TORQUE
-    omega1: float = PAPER_POWER / PAPER_TORQUE
+    omega1: float = PAPER_SPEED
     speed_bandwidth: float = 5.0
     speed_damping_ratio: float = 1.0
     friction_speed_scale: float = 0.01

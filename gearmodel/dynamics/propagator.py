@@ -9,19 +9,7 @@ Runge-Kutta step of Hochbruck & Ostermann [3] as one matrix (:func:`_fused_step`
 
 References
 ----------
-.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
-   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
-   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
-.. [3] M. Hochbruck, A. Ostermann, "Explicit exponential Runge-Kutta methods for
-   semilinear parabolic problems", SIAM J. Numer. Anal. 43 (2005) 1069-1090, and
-   "Exponential integrators", Acta Numerica 19 (2010) 209-286: the third-order scheme
-   with c2 = 1/3, c3 = 2/3, b2 = 0. Compared with (not used): S. M. Cox, P. C. Matthews,
-   "Exponential time differencing for stiff systems", J. Comput. Phys. 176 (2002)
-   430-455 (ETD2RK, the previous stepper; ETD3RK).
-.. [4] N. J. Higham, "The scaling and squaring method for the matrix exponential
-   revisited", SIAM J. Matrix Anal. Appl. 26 (2005) 1179-1193; C. Van Loan,
-   "Computing integrals involving the matrix exponential", IEEE TAC 23 (1978) 395-404
-   (block-matrix exponential for the hold integrals).
+[1], [3], [4]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
@@ -31,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..mesh_table import MeshTable, computed_phase_count
-from .mesh_law import _mesh_inputs
+from .mesh_law import make_mesh_inputs
 from .parameters import N_STATE, DynamicParameters, resolve_inertias
 
 # ---------------------------------------------------------------------------- matrix exponential
@@ -75,7 +63,7 @@ class Propagator:
     for the stage step h/3 and ``phi_s3``, ``g0_s3``, ``g1_s3`` those of ``phi``, ``g0``,
     ``g1`` for the stage step 2h/3. From three block-matrix exponentials (Van Loan [4]).
 
-    ``step`` (_N_OUT x _N_BUF) is the whole third-order exponential Runge-Kutta step
+    ``step`` (N_OUT x N_BUF) is the whole third-order exponential Runge-Kutta step
     (:func:`_fused_step`, [3]) as one matrix acting on the work buffer ``[x_n (13), u_n
     (4), u_3 (4), T1, T2, w2]`` (u_n, u_3 the varying inputs at x_n and at the third
     stage): rows 0-12 give x_{n+1} = phi x_n + (g0 - 3/2 g1) u_n + 3/2 g1 u_3 + g0_c (T1,
@@ -114,7 +102,9 @@ N_INPUT = 7
 #: varying inputs at the step start and at the third stage, the constant inputs, then
 #: the output-only rows (C x_{n+1}; the linear parts of the next step's stages 2 and 3,
 #: 4 values each).
-_B_U, _B_U3, _B_C, _N_BUF, _B_Y, _B_S2, _B_S3, _N_OUT = 13, 17, 21, 24, 24, 28, 32, 36
+B_U, B_U3, B_C, N_BUF, B_Y, B_S2, B_S3, N_OUT = 13, 17, 21, 24, 24, 28, 32, 36
+# the former private names, still exported by the package
+_B_U, _B_U3, _B_C, _N_BUF, _B_Y, _B_S2, _B_S3, _N_OUT = B_U, B_U3, B_C, N_BUF, B_Y, B_S2, B_S3, N_OUT
 
 
 @dataclass(frozen=True)
@@ -157,6 +147,19 @@ class PreparedModel:
     _lists: tuple = field(repr=False, default=())
     _cache: dict = field(repr=False, default_factory=dict, compare=False)
 
+    @property
+    def lists(self) -> tuple:
+        """The table rows k, fric_n, fric_l1, fric_l2 at mu as (values, forward differences)
+        pairs of Python lists, for the scalar mesh law."""
+        return self._lists
+
+    def cached(self, key, make):
+        """``make(self)``, computed once per model and key (a pure function of the model)."""
+        value = self._cache.get(key)
+        if value is None:
+            value = self._cache[key] = make(self)
+        return value
+
     # ------------------------------------------------------------ lookups (vectorised)
     def phase_of(self, theta1):
         """Mesh phase in [0, 1) from the pinion angle (table.mesh_phase)."""
@@ -172,13 +175,9 @@ class PreparedModel:
         return p.error_amplitude * np.sin(arg), p.error_amplitude * 2.0 * np.pi * np.cos(arg)
 
     def mesh_inputs(self):
-        """The scalar mesh-input function of :func:`_mesh_inputs` (cached; a pure
+        """The scalar mesh-input function of :func:`make_mesh_inputs` (cached; a pure
         function of the model)."""
-        f = self._cache.get("mesh_inputs")
-        if f is None:
-            f = _mesh_inputs(self)
-            self._cache["mesh_inputs"] = f
-        return f
+        return self.cached("mesh_inputs", make_mesh_inputs)
 
     def propagator(self, h: float, regulated: bool) -> Propagator:
         key = (float(h), bool(regulated))
@@ -356,32 +355,32 @@ def _fused_step(pm: PreparedModel, phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1
     """
     n = N_STATE
     c = _output_matrix(pm)
-    r = np.zeros((n, _N_BUF))
+    r = np.zeros((n, N_BUF))
     r[:, :n] = phi
-    r[:, _B_U:_B_U3] = g0[:, :4] - 1.5 * g1[:, :4]
-    r[:, _B_U3:_B_C] = 1.5 * g1[:, :4]
-    r[:, _B_C:] = g0[:, 4:]
-    e = np.zeros((3, _N_BUF))
-    e[:, _B_C:] = np.eye(3)
+    r[:, B_U:B_U3] = g0[:, :4] - 1.5 * g1[:, :4]
+    r[:, B_U3:B_C] = 1.5 * g1[:, :4]
+    r[:, B_C:] = g0[:, 4:]
+    e = np.zeros((3, N_BUF))
+    e[:, B_C:] = np.eye(3)
     gc2 = g0_s2[:, 4:] @ e
     gc3 = g0_s3[:, 4:] @ e
 
     def outputs(rows):  # the full output matrix for x_{n+1} = rows @ buffer
-        out = np.zeros((_N_OUT, _N_BUF))
+        out = np.zeros((N_OUT, N_BUF))
         out[:n] = rows
-        out[_B_C:_N_BUF] = e
-        out[_B_Y:_B_S2] = c @ rows
-        out[_B_S2:_B_S3] = c @ (phi_s2 @ rows + gc2)
-        out[_B_S3:] = c @ (phi_s3 @ rows + gc3)
+        out[B_C:N_BUF] = e
+        out[B_Y:B_S2] = c @ rows
+        out[B_S2:B_S3] = c @ (phi_s2 @ rows + gc2)
+        out[B_S3:] = c @ (phi_s3 @ rows + gc3)
         return np.ascontiguousarray(out)
 
-    ident = np.zeros((n, _N_BUF))
+    ident = np.zeros((n, N_BUF))
     ident[:, :n] = np.eye(n)
     flat = lambda m: tuple(float(v) for v in (c @ m[:, :4]).ravel())  # noqa: E731
     return (outputs(r), outputs(ident), flat(g0_s2), flat(g0_s3 - 2.0 * g1_s3), flat(2.0 * g1_s3))
 
 
-def _as_prepared(table, params) -> PreparedModel:
+def as_prepared(table, params) -> PreparedModel:
     if isinstance(table, PreparedModel):
         if params is not None and params != table.params:
             raise ValueError("params differ from the PreparedModel's params; prepare a new model")
@@ -389,3 +388,6 @@ def _as_prepared(table, params) -> PreparedModel:
     if params is None:
         raise ValueError("params is required with a MeshTable")
     return prepare(table, params)
+
+
+_as_prepared = as_prepared  # the former private name, still exported by the package

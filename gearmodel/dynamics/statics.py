@@ -5,12 +5,7 @@ simulations and the FMUs start from. Part of the FMU runtime.
 
 References
 ----------
-.. [1] The reference paper (shared/paper/helical-gear-friction-paper.txt): 6-DOF
-   equations of motion, F_y, F_z, e_y = e cos beta_b, e_z = e sin beta_b, friction sums,
-   D = (r_b1 + r_b2) tan(alpha_wt), dynamic parameters m, c_m, c_b, k_b, T1, P.
-.. [6] M. Vaishya, R. Singh, "Sliding friction-induced non-linearity and parametric
-   effects in gear dynamics", J. Sound Vib. 248 (2001) 671-694: friction direction
-   sgn(sliding velocity), smoothed for numerical integration.
+[1], [6]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
@@ -19,7 +14,7 @@ import math
 import numpy as np
 
 from .parameters import N_STATE
-from .propagator import PreparedModel, _as_prepared
+from .propagator import PreparedModel, as_prepared
 
 
 def quasi_static_load(pm: PreparedModel, theta1: float, T1: float, direction: float = 1.0) -> dict:
@@ -54,7 +49,7 @@ def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0) -> 
     approach is delta = e + (F + c_m e_dot)/k_e so that F is reproduced. theta2 follows
     from delta. The integrator state xi is 0. Defaults: T1, omega1 from params.
     """
-    pm = _as_prepared(table, params)
+    pm = as_prepared(table, params)
     p = pm.params
     T1 = p.T1 if T1 is None else float(T1)
     omega1 = p.omega1 if omega1 is None else float(omega1)

@@ -29,12 +29,7 @@ the textbook form to round-off (tested).
 
 References
 ----------
-.. [3] M. Hochbruck, A. Ostermann, "Explicit exponential Runge-Kutta methods for
-   semilinear parabolic problems", SIAM J. Numer. Anal. 43 (2005) 1069-1090, and
-   "Exponential integrators", Acta Numerica 19 (2010) 209-286: the third-order scheme
-   with c2 = 1/3, c3 = 2/3, b2 = 0. Compared with (not used): S. M. Cox, P. C. Matthews,
-   "Exponential time differencing for stiff systems", J. Comput. Phys. 176 (2002)
-   430-455 (ETD2RK, the previous stepper; ETD3RK).
+[3]: the package docstring (:mod:`gearmodel.dynamics`) lists the sources once.
 """
 from __future__ import annotations
 
@@ -43,7 +38,7 @@ import numpy as np
 
 from .mesh_law import mesh_law_scalar
 from .parameters import N_STATE
-from .propagator import _B_C, _N_BUF, _N_OUT, PreparedModel, _as_prepared
+from .propagator import B_C, N_BUF, N_OUT, PreparedModel, as_prepared
 
 #: The most internal sub-steps one call of :func:`advance` takes (under a second of CPython
 #: at 2.5-4 us per sub-step): a longer interval or a smaller internal step raises ValueError
@@ -111,7 +106,7 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None)
     never formed. Same scheme as the textbook form (:func:`_fused_step`),
     identical up to round-off. Returns the new state (a new array).
     """
-    pm = _as_prepared(table, params)
+    pm = as_prepared(table, params)
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt={dt!r} s must be finite and > 0")
@@ -128,14 +123,14 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None)
     regulated = omega_ref is not None
     prop = pm.propagator(h, regulated)
     w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
-    a = np.zeros(_N_OUT)
-    b = np.empty(_N_OUT)
+    a = np.zeros(N_OUT)
+    b = np.empty(N_OUT)
     a[:N_STATE] = x
     ma, mb = memoryview(a), memoryview(b)
-    ma[_B_C] = float(T1)
-    ma[_B_C + 1] = float(T2)
-    ma[_B_C + 2] = w2
-    va, vb = a[:_N_BUF], b[:_N_BUF]
+    ma[B_C] = float(T1)
+    ma[B_C + 1] = float(T2)
+    ma[B_C + 2] = w2
+    va, vb = a[:N_BUF], b[:N_BUF]
     np.dot(prop.init, va, out=b)
     # ping-pong between the two buffers: (memoryview of the current one, its buffer
     # view, the other buffer that receives x_{n+1}); the result is in ``out`` of the
