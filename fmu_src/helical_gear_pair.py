@@ -4,9 +4,12 @@ The slave is a thin adapter. It owns nothing physical: the mesh-stiffness table 
 the 6-DOF bending-torsion-axial dynamics are the library's (``mesh_table.py`` and
 ``dynamics.py`` of :mod:`gearmodel`). ``build_fmu.py`` bundles them, and this file as
 ``slave.py``, into the FMU's ``resources/`` as one package whose name is unique to
-the build (``gearmodel_rt_<hash>``), so the imports below are relative: two FMUs built
-from different gear sets or code versions run side by side in one interpreter, and
-an installed :mod:`gearmodel` is never imported. pythonfmu's entry module
+the build (``gearmodel_rt_<hash>``), with this file's ``gearmodel`` imports rewritten
+to bundle-relative ones (``fmu_build.bundle_source``): two FMUs built from different
+gear sets or code versions run side by side in one interpreter, and an installed
+:mod:`gearmodel` is never imported by an FMU. In place (``gearmodel.fmu_src``) the
+module imports the library itself (tests, tools). The FMI life cycle is
+:class:`slave_base.SlaveBase`'s. pythonfmu's entry module
 (``helicalgearpair_<hash>.py``) only imports :class:`HelicalGearPair` from there.
 
 FMI calls and what they do here
@@ -56,16 +59,14 @@ import os
 from xml.etree.ElementTree import Element
 
 import numpy as np
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 
-from . import dynamics
-from .fmi_robust import (ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, READABLE, STEP_COMPLETE,
-                         STEP_FAILED, TERMINATED, RobustAccess, changed_parameter, complete_model_description, finite,
-                         forget_resources_path, seal_problem, seal_state, step_problem)
-from .fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS, GEAR_PAIR_MESH_OUTPUTS, GEAR_PAIR_STATE_OUTPUTS,
-                           HELICAL_GEAR_PAIR)
-from .mesh_table import load_table
+from gearmodel import dynamics
+from .fmi_robust import ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, finite
+from gearmodel.fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS, GEAR_PAIR_MESH_OUTPUTS, GEAR_PAIR_STATE_OUTPUTS,
+                                    HELICAL_GEAR_PAIR)
+from gearmodel.mesh_table import load_table
+from .slave_base import SlaveBase
 
 BUILD_INFO_FILE = "gearpair_build.json"
 STATE_FORMAT = "HelicalGearPair-state/2"
@@ -96,18 +97,18 @@ def _number(key, value) -> float:
     return float(value)
 
 
-class HelicalGearPair(RobustAccess, Fmi2Slave):
-    """Helical gear pair with friction-modulated mesh stiffness, 6 DOF (y, z, theta per gear)."""
+class HelicalGearPair(SlaveBase):
+    """Helical gear pair with friction-modulated mesh stiffness, 6 DOF (y, z, theta per gear).
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        forget_resources_path(self.resources)
-        self._time = 0.0
+    The FMI life cycle is :class:`slave_base.SlaveBase`'s; this class reads the build's
+    resources, initializes the pair in static equilibrium and calls the library stepper."""
+
+    CONTRACT = HELICAL_GEAR_PAIR
+
+    # ------------------------------------------------------------------ resources
+    def start_values(self):
         self._x = None            # state vector of the library (list of floats), None before init
         self._model = None        # the library's prepared model (table + DynamicParameters)
-        self._fixed = None        # parameter values at initialization (fixed variability)
-        self._machine = INSTANTIATED  # state of the FMI 2.0 co-simulation state machine
-        self._fault = None        # why this instance is in the error state (the first error)
         self._initialized = False  # fmi2ExitInitializationMode succeeded (x, model, fixed valid)
         self._warned_coast = False  # the coast-flank warning is logged once per instance
         self._init_stale = True   # outputs in initialization mode do not reflect the last fmi2SetReal
@@ -133,78 +134,48 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
             self._fault = (f"the FMU's resources are damaged ({BUILD_INFO_FILE} or the files it names): "
                            f"{type(exc).__name__}: {exc}")
             self._machine, starts = ERROR, {}
-        for name, _, _ in INPUTS + PARAMETERS:
-            setattr(self, name, starts.get(name, math.nan))
-        for name, _, _ in OUTPUTS:
-            setattr(self, name, 0.0 if self._fault is None else math.nan)
-        for name, _, desc in INPUTS:
-            self._register_real(name, causality=Fmi2Causality.input,
-                                variability=Fmi2Variability.continuous, description=desc)
-        for name, _, desc in PARAMETERS:
-            self._register_real(name, causality=Fmi2Causality.parameter,
-                                variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                                description=desc)
-        for name, _, desc in OUTPUTS:
-            self._register_real(name, causality=Fmi2Causality.output,
-                                variability=Fmi2Variability.continuous,
-                                initial=Fmi2Initial.calculated, description=desc)
-        self._real_names = {vr: var.name for vr, var in self.vars.items() if isinstance(var, Real)}
+        return starts
 
     # ------------------------------------------------------------------ model description
-    def to_xml(self, model_options=None) -> Element:
-        """pythonfmu's description plus units, the build's default experiment and a complete
-        ModelStructure. Build time only. Co-simulation outputs are states of the pair or
-        functions of them: no direct feedthrough from T1/T2 within a communication point;
-        at initialization they depend on T1 and the parameters (static equilibrium)."""
-        root = super().to_xml({} if model_options is None else model_options)
+    def edit_model_description(self, root):
+        """The build's default experiment. Build time only. Co-simulation outputs are states
+        of the pair or functions of them: no direct feedthrough from T1/T2 within a
+        communication point; at initialization they depend on T1 and the parameters (static
+        equilibrium)."""
         experiment = root.find("DefaultExperiment")
         if experiment is not None:
             root.remove(experiment)
         experiment = Element("DefaultExperiment", {k: repr(float(v)) for k, v in
                                                    self._info["default_experiment"].items()})
         root.insert(list(root).index(root.find("ModelVariables")), experiment)
-        units = {name: unit for name, unit, _ in INPUTS + PARAMETERS + OUTPUTS}
-        return complete_model_description(root, units, [name for name, _, _ in OUTPUTS])
 
-    # ------------------------------------------------------------------ life cycle
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        if self._refused("fmi2SetupExperiment", (INSTANTIATED,)) is None:
-            if finite(start_time):
-                self._time = float(start_time)
-            else:
-                self._error(f"fmi2SetupExperiment: startTime={start_time!r} s is not finite")
-
+    # ------------------------------------------------------------------ initialization
     def enter_initialization_mode(self):
         # Outputs read in initialization mode (libcosim propagates them before
         # fmi2ExitInitializationMode) show the static equilibrium of the values set so
         # far: recomputed on the first read after a change (get_real); exit recomputes it
         # with the final values and reports problems.
-        if self._refused("fmi2EnterInitializationMode", (INSTANTIATED,)) is None:
-            self._machine, self._init_stale = INIT_MODE, True
+        super().enter_initialization_mode()
+        if self._machine == INIT_MODE:
+            self._init_stale = True
 
-    def _refresh_initial_outputs(self):
-        self._init_stale = False
-        try:
-            self._initialize()
-        except Exception:  # noqa: BLE001 - never raise; exit_initialization_mode reports
-            pass
+    def update_outputs_for_read(self):
+        if self._machine == INIT_MODE and self._init_stale:
+            self._init_stale = False
+            try:
+                self._initialize()
+            except Exception:  # noqa: BLE001 - never raise; exit_initialization_mode reports
+                pass
 
-    def exit_initialization_mode(self):
-        if self._refused("fmi2ExitInitializationMode", (INIT_MODE,)) is not None:
-            return
-        try:
-            problem = self._initialize()
-        except Exception as exc:  # noqa: BLE001 - never raise (see the module docstring)
-            problem = f"{type(exc).__name__}: {exc}"
-        if problem is None:
-            self._machine, self._initialized = STEP_COMPLETE, True
-            self._check_substep_limit()
-            return
-        # the outputs are undefined: NaN, not the last equilibrium or 0
+    def initialize_slave(self):
+        return self._initialize()
+
+    def initialized(self):
+        self._initialized = True
+        self._check_substep_limit()
+
+    def clear_initialization(self):
         self._x, self._model, self._fixed = None, None, None
-        for name, _, _ in OUTPUTS:
-            setattr(self, name, math.nan)
-        self._error(f"fmi2ExitInitializationMode: initialization failed: {problem}")
 
     def _check_substep_limit(self):
         """Warn if the default experiment's communication step needs more internal steps
@@ -221,7 +192,7 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
 
     def _initialize(self):
         values = {name: getattr(self, name) for name, _, _ in PARAMETERS}
-        problem = self._parameter_problem(values) or self._check_inputs()
+        problem = self._parameter_problem(values) or self.check_inputs()
         if problem is not None:
             return problem
         try:
@@ -233,7 +204,7 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
         if outputs is None:
             return "the static equilibrium is not finite"
         self._model, self._fixed = model, values
-        self._commit(self._time, x0, outputs)
+        self._commit(x0, outputs)
         return None
 
     def _parameter_problem(self, values):
@@ -260,35 +231,22 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
         return dynamics.prepare(self._table, dynamics.DynamicParameters(**kwargs))
 
     # ------------------------------------------------------------------ stepping
-    def do_step(self, current_time, step_size):
-        if self._refused("fmi2DoStep", (STEP_COMPLETE,)) is not None:
-            return False      # fmi2Discard; the error is logged, the instance in the error state
-        try:
-            problem = (step_problem(self._time, current_time, step_size) or changed_parameter(self, self._fixed)
-                       or self._check_inputs())
-            if problem is None:
-                x_new = dynamics.advance(self._x, current_time, step_size, self.T1, self.T2,
-                                         self._model, max_step=self.max_internal_step)
-                outputs = self._outputs(x_new, self._model)
-                if outputs is None:
-                    problem = (f"the step from t={current_time!r} s by {step_size!r} s diverged "
-                               "(non-finite state); try a smaller max_internal_step")
-        except ValueError as exc:  # the library refuses the step (e.g. too many sub-steps)
-            problem = f"the library stepper refused the step from t={current_time!r} s: {exc}"
-        except Exception as exc:  # noqa: BLE001 - never raise (see the module docstring)
-            problem = f"the library stepper failed: {type(exc).__name__}: {exc}"
-        if problem is not None:
-            self.log(f"doStep discarded, state unchanged: {problem}", Fmi2Status.discard)
-            self._machine = STEP_FAILED   # FMI 2.0: restore an FMU state or reset
-            return False
-        self._commit(current_time + step_size, x_new, outputs)
-        return True
+    def take_step(self, current_time, step_size):
+        x_new = dynamics.advance(self._x, current_time, step_size, self.T1, self.T2,
+                                 self._model, max_step=self.max_internal_step)
+        outputs = self._outputs(x_new, self._model)
+        if outputs is None:
+            return (f"the step from t={current_time!r} s by {step_size!r} s diverged "
+                    "(non-finite state); try a smaller max_internal_step")
+        self._commit(x_new, outputs)
+        return None
 
-    def terminate(self):
-        if self._refused("fmi2Terminate", (STEP_COMPLETE, STEP_FAILED)) is None:
-            self._machine = TERMINATED
+    def step_failure(self, current_time, exc):
+        if isinstance(exc, ValueError):   # the library refuses the step (e.g. too many sub-steps)
+            return f"the library stepper refused the step from t={current_time!r} s: {exc}"
+        return f"the library stepper failed: {type(exc).__name__}: {exc}"
 
-    def _check_inputs(self):
+    def check_inputs(self):
         for name in ("T1", "T2"):
             value = getattr(self, name)
             if not finite(value):
@@ -313,89 +271,60 @@ class HelicalGearPair(RobustAccess, Fmi2Slave):
             return None
         return values
 
-    def _commit(self, time, x, outputs):
-        self._time = float(time)
+    def _commit(self, x, outputs):
         self._x = [float(v) for v in x] if not isinstance(x, np.ndarray) else x.tolist()
         for name, value in outputs.items():
             setattr(self, name, value)
 
     # ------------------------------------------------------------------ variable access
-    # pythonfmu's versions raise on an unknown value reference (a crash, see above).
-    def get_real(self, vrs):
-        if self._machine == INIT_MODE:
-            if self._init_stale:
-                self._refresh_initial_outputs()
-        elif self._machine not in READABLE:
-            self._refused("fmi2GetReal", READABLE)   # the values are returned all the same
-        names = self._real_names
-        try:
-            return [float(getattr(self, names[vr])) for vr in vrs]  # the per-step path
-        except KeyError:
-            pass
-        values = []
-        for vr in vrs:
-            if vr in names:
-                values.append(float(getattr(self, names[vr])))
-            else:
-                self._error(f"fmi2GetReal: no Real variable has value reference {vr}")
-                values.append(math.nan)
-        return values
-
     def set_real(self, vrs, values):
         self._init_stale = True
         super().set_real(vrs, values)
 
     # ------------------------------------------------------------------ FMU state (JSON)
-    def _get_fmu_state(self):
+    def fmu_state(self):
         initialized = self._initialized
-        try:
-            return seal_state({
-                "format": STATE_FORMAT,
-                "guid": self.guid if self._info else None,
-                "machine": self._machine,
-                "initialized": initialized,
-                "time": self._time,
-                "x": list(self._x) if initialized else None,
-                "variables": {name: float(getattr(self, name)) for name, _, _ in INPUTS + PARAMETERS + OUTPUTS},
-                "fixed": dict(self._fixed) if initialized else None,
-                "fault": self._fault,
-                "warned": self._warned_coast,
-            })
-        except Exception as exc:  # noqa: BLE001 - never raise; a state fmi2SetFMUstate refuses
-            self._error(f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}")
-            return {"format": None, "error": f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}"}
+        return {
+            "format": STATE_FORMAT,
+            "guid": self.guid if self._info else None,
+            "machine": self._machine,
+            "initialized": initialized,
+            "time": self._time,
+            "x": list(self._x) if initialized else None,
+            "variables": {name: float(getattr(self, name)) for name, _, _ in INPUTS + PARAMETERS + OUTPUTS},
+            "fixed": dict(self._fixed) if initialized else None,
+            "fault": self._fault,
+            "warned": self._warned_coast,
+        }
 
-    def _set_fmu_state(self, state):
-        try:
-            problem, restored = self._check_state(state)
-        except Exception as exc:  # noqa: BLE001 - never raise (see the module docstring)
-            problem = f"{type(exc).__name__}: {exc}"
+    def state_identity_problem(self, state):
+        if self._table is None:
+            return f"this instance cannot take any state: {self._fault}"
+        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
+            return (f"not a {STATE_FORMAT} state" + (f" ({state['error']})" if isinstance(state, dict)
+                                                     and "error" in state else ""))
+        if state.get("guid") != self.guid:
+            return f"the state belongs to another FMU build (guid {state.get('guid')!r}, this is {self.guid!r})"
+        return None
+
+    def restore_fmu_state(self, state):
+        problem, restored = self._check_state(state)
         if problem is not None:
             # The instance keeps its state and is in the error state (stepping is refused
             # until a valid state is set or the FMU is reset), so that the host notices.
-            self._error(f"fmi2SetFMUstate: the state was refused: {problem}")
-            return
+            return problem
         variables, time, x, fixed, model = restored
         for name, value in variables.items():
             setattr(self, name, value)
         self._time, self._x, self._fixed, self._model = time, x, fixed, model
-        self._machine, self._fault, self._initialized = state["machine"], state["fault"], state["initialized"]
+        self._initialized = state["initialized"]
         self._warned_coast, self._init_stale = state["warned"], True
+        return None
 
     def _check_state(self, state):
-        """(None, (variables, time, x, fixed, model)) for a state this instance can be in,
-        else (the reason, None). Nothing is assigned."""
-        if self._table is None:
-            return f"this instance cannot take any state: {self._fault}", None
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            return (f"not a {STATE_FORMAT} state" + (f" ({state['error']})" if isinstance(state, dict)
-                                                     and "error" in state else "")), None
-        if state.get("guid") != self.guid:
-            return (f"the state belongs to another FMU build (guid {state.get('guid')!r}, this is {self.guid!r})",
-                    None)
-        problem = seal_problem(state)
-        if problem is not None:
-            return problem, None
+        """(None, (variables, time, x, fixed, model)) for a sealed state of this FMU build
+        (:meth:`state_identity_problem`) this instance can be in, else (the reason, None).
+        Nothing is assigned."""
         names = [name for name, _, _ in INPUTS + PARAMETERS + OUTPUTS]
         variables = state.get("variables")
         if not isinstance(variables, dict) or set(variables) != set(names):

@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import sys
 import tempfile
 from pathlib import Path
 
@@ -33,25 +31,44 @@ COMMON_SOURCE = "fmi_common.py"
 
 
 # ============================================================================ component FMUs
+#: The modules of a component bundle, by their dotted name in it: the layout of fmu_src/
+#: (``components.slave`` is the component's module), so that the slave sources import
+#: in place too (``gearmodel.fmu_src.components``).
+BUNDLE_MODULES = ("fmi_robust", "slave_base", "fmu_contract", "components", "components.fmi_common",
+                  "components.slave")
+
+
+def component_bundle(model: str) -> dict:
+    """``{dotted name: source}`` of the bundle of component ``model`` (:data:`BUNDLE_MODULES`),
+    each source through :func:`gearmodel.fmu_build.bundle_source` (``gearmodel`` imports
+    made bundle-relative, module-level imports checked)."""
+    if model not in COMPONENTS:
+        raise ValueError(f"model={model!r} is not a component; allowed: {', '.join(COMPONENTS)}")
+    sources = {"fmu_contract": Path(fmu_contract.__file__).read_text(encoding="utf-8"),
+               "components": (COMPONENT_DIR / "__init__.py").read_text(encoding="utf-8"),
+               "components.fmi_common": (COMPONENT_DIR / COMMON_SOURCE).read_text(encoding="utf-8"),
+               "components.slave": (COMPONENT_DIR / COMPONENTS[model]).read_text(encoding="utf-8")}
+    bundle = fmu_build.slave_support_sources()
+    for name, text in sources.items():
+        bundle[name] = fmu_build.bundle_source(text, name, bundled=BUNDLE_MODULES, allowed=("pythonfmu",))
+    return bundle
+
+
 def build_component_fmu(model: str, out_dir) -> Path:
     """Build ``<out_dir>/<model>.fmu`` for a model of :data:`COMPONENTS`; return its path.
 
-    The slave, :mod:`fmi_common` and the shared ``fmu_src/fmi_robust.py`` are bundled as the
-    package ``gmcomp_<tag>`` (tag: 12
-    hex digits of the SHA-256 of the sources and the pythonfmu version), with
-    ``gearmodel.fmu_build.ENTRY_MODULE`` as pythonfmu's entry module.
+    The slave, :mod:`fmi_common`, the shared ``fmu_src/fmi_robust.py`` and
+    ``fmu_src/slave_base.py`` (the FMI life cycle) and the contract are bundled
+    (:func:`component_bundle`) as the package ``gmcomp_<tag>`` (tag: 12 hex digits of the
+    SHA-256 of the bundled sources and the pythonfmu version), with ``gearmodel.fmu_build.ENTRY_MODULE`` as pythonfmu's entry
+    module, and built by :func:`gearmodel.fmu_build.build_with_pythonfmu`.
     """
-    from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
     if model not in COMPONENTS:
         raise ValueError(f"model={model!r} is not a component; allowed: {', '.join(COMPONENTS)}")
-    slave = (COMPONENT_DIR / COMPONENTS[model]).read_text(encoding="utf-8")
-    common = (COMPONENT_DIR / COMMON_SOURCE).read_text(encoding="utf-8")
-    robust = fmu_build.ROBUST_SOURCE.read_text(encoding="utf-8")
-    contract = Path(fmu_contract.__file__).read_text(encoding="utf-8")
-    tag = hashlib.sha256(json.dumps([model, slave, common, robust, contract, pythonfmu_version]).encode()
-                         ).hexdigest()[:12]
+    bundle = component_bundle(model)
+    tag = hashlib.sha256(json.dumps([model, bundle, pythonfmu_version]).encode()).hexdigest()[:12]
     package, entry = f"gmcomp_{tag}", f"{model.lower()}_{tag}"
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -60,26 +77,11 @@ def build_component_fmu(model: str, out_dir) -> Path:
         pkg = stage / package
         pkg.mkdir()
         (pkg / "__init__.py").write_text(f'"""gearmodel drivetrain component {model}, build {tag}."""\n')
-        (pkg / "fmi_common.py").write_text(common, encoding="utf-8")
-        (pkg / "fmi_robust.py").write_text(robust, encoding="utf-8")
-        (pkg / "fmu_contract.py").write_text(contract, encoding="utf-8")
-        (pkg / "slave.py").write_text(slave, encoding="utf-8")
+        fmu_build.write_bundle(pkg, bundle)
         script = stage / f"{entry}.py"
-        script.write_text(fmu_build.ENTRY_MODULE.format(model=model, tag=tag, package=package), encoding="utf-8")
-        tmp_fmu = out_dir / f".{model}.{os.getpid()}.fmu"
-        saved_path = list(sys.path)
-        try:
-            FmuBuilder.build_FMU(script, dest=tmp_fmu, project_files=[pkg],
-                                 needsExecutionTool=True, canHandleVariableCommunicationStepSize=True,
-                                 canInterpolateInputs=False, canBeInstantiatedOnlyOncePerProcess=False,
-                                 canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        finally:
-            sys.path[:] = saved_path
-            for name in [n for n in sys.modules if n in (entry, package) or n.startswith(package + ".")]:
-                del sys.modules[name]
-        final = out_dir / f"{model}.fmu"
-        os.replace(tmp_fmu, final)
-    return final
+        script.write_text(fmu_build.ENTRY_MODULE.format(model=model, tag=tag, package=f"{package}.components"),
+                          encoding="utf-8")
+        return fmu_build.build_with_pythonfmu(script, model, out_dir, [pkg], (entry, package))
 
 
 def build_component_fmus(out_dir, backend: str = "auto") -> dict:

@@ -24,37 +24,28 @@ the FMU.
 
 Configuration file
 ------------------
-TOML (``.toml``) or JSON (any other suffix); every section and key is optional and
-all values are SI::
-
-    [gear]          # gearmodel.geometry.GearPair fields (z1, z2, normal_module [m], ...)
-    [table]         # the mesh table: torque [N m] (nominal pinion torque) and the
-                    # gearmodel.load_sharing.MeshOptions fields (n_slices, n_phase, mu_grid, ...)
-    [parameters]    # start values of the FMU parameters (mu, c_mesh [N s/m], ...)
-    [inputs]        # start values of the inputs T1, T2 [N m]
-    [experiment]    # default experiment: start_time, stop_time, step_size [s]
-    [limits]        # torque_factor: |T1| <= factor * torque, |T2| <= factor * torque * rb2/rb1
-
-A bad file raises :class:`FmuConfigError` whose message names the offending key.
+The build configuration (schema, parsing, type and range checks) is
+:mod:`gearmodel.fmu_config`: :class:`FmuConfig`, :class:`FmuConfigError` and
+:func:`as_config`, re-exported here.
 """
 from __future__ import annotations
 
 import ast
 import hashlib
 import importlib
-import inspect
 import json
 import math
 import os
 import sys
 import tempfile
 import uuid
-from types import MappingProxyType
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import gearmodel
-from gearmodel.fmu_contract import GEAR_PAIR_DYNAMIC_PARAMETERS, HELICAL_GEAR_PAIR
+from gearmodel.fmu_config import (DEFAULT_EXPERIMENT, DEFAULT_TORQUE_FACTOR,  # noqa: F401 (re-exported)
+                                  FMU_PARAMETERS, SECTIONS, FmuConfig, FmuConfigError,
+                                  _check_number, _check_table, as_config)
+from gearmodel.fmu_contract import GEAR_PAIR_DYNAMIC_PARAMETERS, HELICAL_GEAR_PAIR  # noqa: F401
 from gearmodel.geometry import GearPair
 from gearmodel.mesh_table import MeshTable, load_table, save_table
 
@@ -73,6 +64,10 @@ def fmu_source(name: str) -> Path:
 SLAVE_SOURCE = fmu_source("helical_gear_pair.py")
 #: What every gearmodel slave shares (units, robust access), bundled beside the slave.
 ROBUST_SOURCE = fmu_source("fmi_robust.py")
+#: The FMI life cycle every gearmodel slave shares (fmu_src/slave_base.py), bundled beside it.
+SLAVE_BASE_SOURCE = fmu_source("slave_base.py")
+#: The bundled modules every slave needs besides its own runtime (fmi_robust, slave_base).
+SLAVE_SUPPORT_MODULES = ("fmi_robust", "slave_base")
 MODEL_NAME = "HelicalGearPair"
 #: Modules bundled into the FMU (numpy-only at import), by their dotted name in the bundle
 #: (= in gearmodel). ``dynamics`` is a package: its ``__init__.py`` goes in less the imports
@@ -81,11 +76,8 @@ RUNTIME_MODULES = ("mesh_table", "fmu_contract", "dynamics", "dynamics.parameter
                    "dynamics.mesh_law", "dynamics.stepper", "dynamics.statics")
 BUILD_INFO_FILE = "gearpair_build.json"
 TABLE_FILE = "mesh_table.npz"
-DEFAULT_EXPERIMENT = MappingProxyType({"start_time": 0.0, "stop_time": 0.1, "step_size": 1e-3})
-DEFAULT_TORQUE_FACTOR = 10.0
 #: FMU parameters handed to gearmodel.dynamics.DynamicParameters.
 DYNAMIC_PARAMETERS = GEAR_PAIR_DYNAMIC_PARAMETERS
-FMU_PARAMETERS = tuple(v.name for v in HELICAL_GEAR_PAIR.parameters)
 #: pythonfmu's entry module (resources/helicalgearpair_<tag>.py, named in slavemodule.txt).
 ENTRY_MODULE = '''"""pythonfmu entry point of the {model} FMU, build {tag}: the slave is {package}.slave.
 
@@ -99,163 +91,6 @@ freed under the live module (a crash of the host).
 globals().setdefault("_namespace_refs", []).append(globals())
 from {package}.slave import {model}  # noqa: E402,F401
 '''
-SECTIONS = ("gear", "table", "parameters", "inputs", "experiment", "limits")
-
-
-class FmuConfigError(ValueError):
-    """A bad FMU build configuration; the message names the offending key."""
-
-
-@dataclass(frozen=True)
-class FmuConfig:
-    """Validated content of an FMU build configuration (SI units)."""
-
-    gear: dict = field(default_factory=dict)
-    table: dict = field(default_factory=dict)
-    parameters: dict = field(default_factory=dict)
-    inputs: dict = field(default_factory=dict)
-    experiment: dict = field(default_factory=dict)
-    limits: dict = field(default_factory=dict)
-    source: str = "<defaults>"
-
-    def __post_init__(self) -> None:
-        src = self.source
-        try:
-            gear = GearPair.from_dict(self.gear)
-        except (TypeError, ValueError) as exc:
-            raise FmuConfigError(f"{src}: [gear] {exc}") from None
-        _check_table(self.table, src, gear)
-        variables = {v.name: v for v in HELICAL_GEAR_PAIR.parameters}
-        for key, value in self.parameters.items():
-            if key not in FMU_PARAMETERS:
-                raise FmuConfigError(f"{src}: unknown key parameters.{key}; allowed: {', '.join(FMU_PARAMETERS)}")
-            _check_number(f"parameters.{key}", value, src)
-            # the contract's range: a start value outside it could never initialise the FMU
-            problem = variables[key].problem(value)
-            if problem:
-                raise FmuConfigError(f"{src}: parameters.{key}={value!r} is outside the allowed range "
-                                     f"{variables[key].range_text()} (the FMU could not initialise)")
-        if "mu" in self.parameters:
-            from gearmodel.load_sharing import MeshOptions
-            mu_max = max(self.table.get("mu_grid", MeshOptions().mu_grid))
-            if self.parameters["mu"] > mu_max:
-                raise FmuConfigError(f"{src}: parameters.mu={self.parameters['mu']!r} is outside the mesh table's "
-                                     f"range [0, {mu_max:g}] (table.mu_grid)")
-        for key, value in self.inputs.items():
-            if key not in ("T1", "T2"):
-                raise FmuConfigError(f"{src}: unknown key inputs.{key}; allowed: T1, T2")
-            _check_number(f"inputs.{key}", value, src)
-        for key, value in self.experiment.items():
-            if key not in DEFAULT_EXPERIMENT:
-                raise FmuConfigError(f"{src}: unknown key experiment.{key}; "
-                                     f"allowed: {', '.join(DEFAULT_EXPERIMENT)}")
-            _check_number(f"experiment.{key}", value, src)
-        exp = {**DEFAULT_EXPERIMENT, **self.experiment}
-        if not exp["stop_time"] > exp["start_time"]:
-            raise FmuConfigError(f"{src}: experiment.stop_time={exp['stop_time']!r} must be > start_time")
-        if not exp["step_size"] > 0:
-            raise FmuConfigError(f"{src}: experiment.step_size={exp['step_size']!r} s must be > 0")
-        for key, value in self.limits.items():
-            if key != "torque_factor":
-                raise FmuConfigError(f"{src}: unknown key limits.{key}; allowed: torque_factor")
-            _check_number("limits.torque_factor", value, src)
-            if value <= 0:
-                raise FmuConfigError(f"{src}: limits.torque_factor={value!r} must be > 0")
-
-    @classmethod
-    def from_dict(cls, data: dict, source: str = "<dict>") -> "FmuConfig":
-        if not isinstance(data, dict):
-            raise FmuConfigError(f"{source}: the configuration must be a table/object of sections")
-        unknown = sorted(set(data) - set(SECTIONS))
-        if unknown:
-            raise FmuConfigError(f"{source}: unknown key {unknown[0]}; allowed sections: {', '.join(SECTIONS)}")
-        for name in data:
-            if not isinstance(data[name], dict):
-                raise FmuConfigError(f"{source}: key {name} must be a section (table/object)")
-        return cls(source=source, **{k: dict(v) for k, v in data.items()})
-
-    @classmethod
-    def from_file(cls, path) -> "FmuConfig":
-        path = Path(path)
-        try:
-            raw = path.read_bytes()
-        except OSError as exc:
-            raise FmuConfigError(f"{path}: cannot be read: {exc.strerror}") from None
-        kind = "TOML" if path.suffix.lower() == ".toml" else "JSON"
-        try:
-            if kind == "TOML":
-                import tomllib
-                data = tomllib.loads(raw.decode("utf-8"))
-            else:
-                data = json.loads(raw.decode("utf-8"))
-        except RecursionError:
-            raise FmuConfigError(f"{path}: not valid {kind}: nested too deeply (expected sections of "
-                                 "numbers, strings and booleans)") from None
-        except (UnicodeDecodeError, ValueError) as exc:
-            raise FmuConfigError(f"{path}: not valid {kind}: {exc}") from None
-        return cls.from_dict(data, source=str(path))
-
-    def gear_pair(self) -> GearPair:
-        return GearPair.from_dict(self.gear)
-
-    def to_dict(self) -> dict:
-        return {name: getattr(self, name) for name in SECTIONS}
-
-
-def _check_number(key, value, src) -> None:
-    from gearmodel.geometry import short_repr
-
-    try:
-        ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-    except OverflowError:  # an integer beyond the float range
-        ok = False
-    if not ok:
-        raise FmuConfigError(f"{src}: {key}={short_repr(value)} must be a finite number")
-
-
-def _check_table(table: dict, src: str, gear: GearPair | None = None) -> None:
-    from gearmodel.geometry import short_repr
-    from gearmodel.load_sharing import MeshOptions, check_table_size
-
-    allowed = ["torque"] + [p for p in inspect.signature(MeshOptions).parameters]
-    for key in table:
-        if key not in allowed:
-            raise FmuConfigError(f"{src}: unknown key table.{key}; allowed: {', '.join(allowed)}")
-    if "torque" in table:
-        _check_number("table.torque", table["torque"], src)
-        if table["torque"] <= 0:
-            raise FmuConfigError(f"{src}: table.torque={table['torque']!r} N m must be > 0")
-    # the types first, naming the key: a string "false" would be a true plane_strain
-    defaults = MeshOptions()
-    for key, value in table.items():
-        if key == "torque":
-            continue
-        default = getattr(defaults, key)
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be true or false (a boolean)")
-        elif isinstance(default, str):
-            if not isinstance(value, str):
-                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be a string")
-        elif isinstance(default, tuple):
-            if not isinstance(value, (list, tuple)):
-                raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be a list of numbers")
-            for item in value:
-                _check_number(f"table.{key}[]", item, src)
-        elif isinstance(value, bool) or not isinstance(value, int):
-            raise FmuConfigError(f"{src}: table.{key}={short_repr(value)} must be an integer")
-    try:
-        options = MeshOptions(**{k: v for k, v in table.items() if k != "torque"})
-    except (TypeError, ValueError) as exc:
-        raise FmuConfigError(f"{src}: [table] {exc}") from None
-    if gear is not None:
-        try:
-            if "torque" in table:
-                gear.check_torque(table["torque"], "table.torque")
-            check_table_size(gear, options, names={k: f"table.{k}" for k in
-                                                   ("n_phase", "n_slices", "mu_grid", "n_profile", "n_gauss")})
-        except ValueError as exc:
-            raise FmuConfigError(f"{src}: {exc}") from None
 
 
 # ---------------------------------------------------------------------- mesh table (cached)
@@ -542,6 +377,45 @@ def _forget_modules(*prefixes: str) -> None:
         del sys.modules[name]
 
 
+def slave_support_sources() -> dict:
+    """``{name: bundled source}`` of :data:`SLAVE_SUPPORT_MODULES` (``fmi_robust``,
+    ``slave_base``), checked like the runtime modules (standard library and pythonfmu only)."""
+    robust = bundle_source(ROBUST_SOURCE.read_text(encoding="utf-8"), "fmi_robust", bundled=(),
+                           allowed=("pythonfmu",))
+    base = bundle_source(SLAVE_BASE_SOURCE.read_text(encoding="utf-8"), "slave_base", bundled=("fmi_robust",),
+                         allowed=("pythonfmu",))
+    return {"fmi_robust": robust, "slave_base": base}
+
+
+def build_with_pythonfmu(script: Path, model: str, out_dir: Path, project_files, modules) -> Path:
+    """Run pythonfmu's FmuBuilder on the entry ``script`` with the capability flags of every
+    gearmodel slave, into a temporary file of ``out_dir`` that then replaces
+    ``<out_dir>/<model>.fmu`` (returned). pythonfmu imports the slave (and so the bundle)
+    into this process and extends sys.path: both are undone (``modules``: the entry module
+    and the bundle package, forgotten with their submodules); the FMU loads its own copies
+    from its resources."""
+    from pythonfmu import FmuBuilder
+
+    tmp_fmu = out_dir / f".{model}.{os.getpid()}.fmu"
+    saved_path = list(sys.path)
+    try:
+        FmuBuilder.build_FMU(
+            script, dest=tmp_fmu, project_files=list(project_files),
+            needsExecutionTool=True,  # the host's Python interpreter with numpy
+            canHandleVariableCommunicationStepSize=True,
+            canInterpolateInputs=False,
+            canBeInstantiatedOnlyOncePerProcess=False,
+            canGetAndSetFMUstate=True,
+            canSerializeFMUstate=True,
+        )
+    finally:
+        sys.path[:] = saved_path
+        _forget_modules(*modules)
+    final = out_dir / f"{model}.fmu"
+    os.replace(tmp_fmu, final)
+    return final
+
+
 def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) -> tuple[dict, dict]:
     """Start values of the parameters and inputs: the bundled library's defaults, then the config.
 
@@ -582,19 +456,6 @@ def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) 
 
 
 # ---------------------------------------------------------------------- build
-def as_config(config) -> "FmuConfig":
-    """An :class:`FmuConfig` from None (the paper case), a file path, a dict of sections or itself."""
-    if config is None:
-        return FmuConfig()
-    if isinstance(config, (str, os.PathLike)):
-        return FmuConfig.from_file(config)
-    if isinstance(config, dict):
-        return FmuConfig.from_dict(config)
-    if not isinstance(config, FmuConfig):
-        raise TypeError(f"config must be None, a path, a dict or an FmuConfig, not {type(config).__name__}")
-    return config
-
-
 def gear_description(gear: GearPair) -> str:
     """The FMU's description of a gear set (both backends)."""
     return (f"Helical gear pair z1={gear.z1}/z2={gear.z2}, m_n={gear.normal_module:g} m, "
@@ -642,7 +503,6 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
             raise ValueError("runtime_sources apply to the pythonfmu backend only")
         from .fmu_native import build_gear_pair_fmu
         return build_gear_pair_fmu(config, out_dir, cache_dir, table)
-    from pythonfmu import FmuBuilder
     from pythonfmu import __version__ as pythonfmu_version
 
     config = as_config(config)
@@ -653,11 +513,10 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         raise ValueError("the given table was built for another gear set than the configuration's")
 
     bundled = bundle_runtime(runtime_sources)
-    robust_source = bundle_source(ROBUST_SOURCE.read_text(encoding="utf-8"), "fmi_robust", bundled=(),
-                                  allowed=("pythonfmu",))
+    support = slave_support_sources()
     slave_source = bundle_source(SLAVE_SOURCE.read_text(encoding="utf-8"), "slave",
-                                 bundled=RUNTIME_MODULES + ("fmi_robust",), allowed=("numpy", "pythonfmu"))
-    code_hash = _sha256(_canonical({"slave": slave_source, "fmi_robust": robust_source, "runtime": bundled,
+                                 bundled=RUNTIME_MODULES + SLAVE_SUPPORT_MODULES, allowed=("numpy", "pythonfmu"))
+    code_hash = _sha256(_canonical({"slave": slave_source, **support, "runtime": bundled,
                                     "pythonfmu": pythonfmu_version}))
     table_hash = table.content_hash
     limit_factor = float(config.limits.get("torque_factor", DEFAULT_TORQUE_FACTOR))
@@ -709,7 +568,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         res = stage  # the entry script and the package side by side, as in resources/
         pkg_dir = res / package
         pkg_dir.mkdir(parents=True)
-        write_bundle(pkg_dir, {**bundled, "fmi_robust": robust_source, "slave": slave_source})
+        write_bundle(pkg_dir, {**bundled, **support, "slave": slave_source})
         (pkg_dir / "__init__.py").write_text(
             f'"""gearmodel {gearmodel.__version__} runtime of the HelicalGearPair FMU, build {tag}."""\n',
             encoding="utf-8")
@@ -718,27 +577,8 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         script = stage / f"{slave_module}.py"
         script.write_text(ENTRY_MODULE.format(model=MODEL_NAME, tag=tag, package=package), encoding="utf-8")
 
-        tmp_fmu = out_dir / f".{MODEL_NAME}.{os.getpid()}.fmu"
-        saved_path = list(sys.path)
-        try:
-            FmuBuilder.build_FMU(
-                script, dest=tmp_fmu,
-                project_files=[pkg_dir, res / TABLE_FILE, res / BUILD_INFO_FILE],
-                needsExecutionTool=True,  # the host's Python interpreter with numpy
-                canHandleVariableCommunicationStepSize=True,
-                canInterpolateInputs=False,
-                canBeInstantiatedOnlyOncePerProcess=False,
-                canGetAndSetFMUstate=True,
-                canSerializeFMUstate=True,
-            )
-        finally:
-            # pythonfmu imports the slave (and so the bundle) into this process and extends
-            # sys.path: undo both, the FMU loads its own copies from its resources.
-            sys.path[:] = saved_path
-            _forget_modules(slave_module, package)
-        final = out_dir / f"{MODEL_NAME}.fmu"
-        os.replace(tmp_fmu, final)
-    return final
+        return build_with_pythonfmu(script, MODEL_NAME, out_dir,
+                                    [pkg_dir, res / TABLE_FILE, res / BUILD_INFO_FILE], (slave_module, package))
 
 
 def add_backend_option(parser) -> None:

@@ -384,7 +384,9 @@ def test_impossible_points_are_refused_before_any_work(fmu, tmp_path, monkeypatc
         assert run.returncode == 2 and all(w.replace("--max-time ", "") in line for w in words), line
         assert "MemoryError" not in run.stderr
     assert not (tmp_path / "sweep.csv").exists()
-    monkeypatch.setattr(sw, "MAX_STEPS", 1000)
+    from gearmodel import sweep_point
+
+    monkeypatch.setattr(sweep_point, "MAX_STEPS", 1000)  # plan_point reads it there
     with pytest.raises(ValueError, match="speed 40 rad/s.*communication steps"):
         sw.check_points(fmu, [sw.OperatingPoint(40.0, 1000.0, 0.05)], QUICK)
 

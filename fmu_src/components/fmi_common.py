@@ -11,10 +11,9 @@ Causality follows the Modelica Standard Library's FMU adaptors
 ``GeneralAngleToTorqueAdaptor``): an inertia-like block takes a torque and gives angle
 and speed; a spring-damper takes angles and speeds and gives torques.
 
-No Python exception ever leaves a slave: in pythonfmu 0.7 an exception becomes
-fmi2Fatal and its C++ wrapper then frees the slave twice (see the HelicalGearPair
-slave, ``fmu_src/helical_gear_pair.py``). The slaves follow the FMI 2.0 co-simulation
-state machine; what the native backend returns as fmi2Error (an unknown value reference,
+The FMI life cycle is :class:`slave_base.SlaveBase`'s (shared with the HelicalGearPair
+slave): no Python exception ever leaves a slave; the slaves follow the FMI 2.0
+co-simulation state machine; what the native backend returns as fmi2Error (an unknown value reference,
 setting an output or a fixed parameter, a call the state does not allow, failed
 initialization, a refused FMU state) is a logged error that puts the instance into the
 error state, in which ``fmi2DoStep`` returns ``fmi2Discard`` naming it
@@ -31,14 +30,9 @@ that components of different code versions never share a module in one interpret
 from __future__ import annotations
 
 import math
-from xml.etree.ElementTree import Element
 
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Real
-from pythonfmu.enums import Fmi2Status
-
-from .fmi_robust import (ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, READABLE, STEP_COMPLETE,
-                         STEP_FAILED, TERMINATED, RobustAccess, changed_parameter, complete_model_description, finite,
-                         forget_resources_path, seal_problem, seal_state, step_problem)
+from ..fmi_robust import ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, finite
+from ..slave_base import SlaveBase
 
 STATE_FORMAT = "gearmodel-component-state/2"
 #: The most RK4 sub-steps of ``ceil(h / max_internal_step)`` one fmi2DoStep takes (about
@@ -69,7 +63,7 @@ def contract_tables(contract) -> tuple:
             {v.name: v.depends for v in contract.outputs if v.depends})
 
 
-class Component(RobustAccess, Fmi2Slave):
+class Component(SlaveBase):
     """Base of a component slave. Subclasses set ``CONTRACT`` and the tables below (from
     :func:`contract_tables`) and implement :meth:`outputs`, and with a ``STATE`` also
     :meth:`initialize` and :meth:`advance` (the base versions raise NotImplementedError)."""
@@ -88,32 +82,12 @@ class Component(RobustAccess, Fmi2Slave):
     #: Names of the internal state variables (saved by fmi2Get/SetFMUstate).
     STATE = ()
 
-    def __init__(self, **kwargs):
-        super().__init__(**kwargs)
-        forget_resources_path(self.resources)
+    def start_values(self):
         self.author = "gearmodel"
         self.version = "1"
-        self._time = 0.0
-        self._fixed = None      # parameter values at initialization (None before it succeeded)
-        self._machine = INSTANTIATED  # state of the FMI 2.0 co-simulation state machine
-        self._fault = None      # why this instance is in the error state (the first error)
         for name in self.STATE:
             setattr(self, "_" + name, 0.0)
-        for name, _, _, start in self.INPUTS + self.PARAMETERS:
-            setattr(self, name, float(start))
-        for name, _, _ in self.OUTPUTS:
-            setattr(self, name, 0.0)
-        for name, _, desc, _ in self.INPUTS:
-            self._register_real(name, causality=Fmi2Causality.input,
-                                variability=Fmi2Variability.continuous, description=desc)
-        for name, _, desc, _ in self.PARAMETERS:
-            self._register_real(name, causality=Fmi2Causality.parameter,
-                                variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                                description=desc)
-        for name, _, desc in self.OUTPUTS:
-            self._register_real(name, causality=Fmi2Causality.output,
-                                variability=Fmi2Variability.continuous,
-                                initial=Fmi2Initial.calculated, description=desc)
+        return {name: float(start) for name, _, _, start in self.INPUTS + self.PARAMETERS}
 
     # ------------------------------------------------------------------ to be implemented
     def check_parameters(self, p: dict):
@@ -139,76 +113,31 @@ class Component(RobustAccess, Fmi2Slave):
         """Output values from the internal state and the current inputs."""
         raise NotImplementedError(f"{type(self).__name__} must implement outputs")
 
-    # ------------------------------------------------------------------ model description
-    def to_xml(self, model_options=None) -> Element:
-        """pythonfmu's description plus units and a complete ModelStructure (build time)."""
-        root = super().to_xml({} if model_options is None else model_options)
-        units = {v[0]: v[1] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS}
-        return complete_model_description(root, units, [v[0] for v in self.OUTPUTS], self.FEEDTHROUGH)
-
-    # ------------------------------------------------------------------ life cycle
+    # ------------------------------------------------------------------ life cycle hooks
     def _parameters(self) -> dict:
         return {name: getattr(self, name) for name, _, _, _ in self.PARAMETERS}
 
-    def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        if self._refused("fmi2SetupExperiment", (INSTANTIATED,)) is None:
-            if finite(start_time):
-                self._time = float(start_time)
-            else:
-                self._error(f"fmi2SetupExperiment: startTime={start_time!r} s is not finite")
-
-    def enter_initialization_mode(self):
-        if self._refused("fmi2EnterInitializationMode", (INSTANTIATED,)) is None:
-            self._machine = INIT_MODE
-
-    def exit_initialization_mode(self):
-        if self._refused("fmi2ExitInitializationMode", (INIT_MODE,)) is not None:
-            return
-        try:
-            p = self._parameters()
-            problem = next((f"parameter {k}={v!r} must be a finite number" for k, v in p.items()
-                            if not finite(v)), None) or self.check_parameters(p) or self._check_inputs()
-            if problem is None:
-                self.initialize(p)
-                self._fixed = p
-                problem = self._refresh()
-        except Exception as exc:  # noqa: BLE001 - never raise (module docstring)
-            problem = f"{type(exc).__name__}: {exc}"
+    def initialize_slave(self):
+        p = self._parameters()
+        problem = next((f"parameter {k}={v!r} must be a finite number" for k, v in p.items()
+                        if not finite(v)), None) or self.check_parameters(p) or self.check_inputs()
         if problem is None:
-            self._machine = STEP_COMPLETE
-            return
-        self._fixed = None
-        for name, _, _ in self.OUTPUTS:   # undefined: NaN, not the provisional values or 0
-            setattr(self, name, math.nan)
-        self._error(f"fmi2ExitInitializationMode: initialization failed: {problem}")
+            self.initialize(p)
+            self._fixed = p
+            problem = self._refresh()
+        return problem
 
-    def do_step(self, current_time, step_size):
-        if self._refused("fmi2DoStep", (STEP_COMPLETE,)) is not None:
-            return False      # fmi2Discard; the error is logged, the instance in the error state
-        try:
-            problem = self._check_step(current_time, step_size)
-            if problem is None:
-                saved = {name: getattr(self, "_" + name) for name in self.STATE}
-                self.advance(float(current_time), float(step_size), self._fixed)
-                problem = self._refresh()
-                if problem is not None:
-                    for name, value in saved.items():
-                        setattr(self, "_" + name, value)
-        except Exception as exc:  # noqa: BLE001 - never raise (module docstring)
-            problem = f"{type(exc).__name__}: {exc}"
+    def take_step(self, t, h):
+        saved = {name: getattr(self, "_" + name) for name in self.STATE}
+        self.advance(float(t), float(h), self._fixed)
+        problem = self._refresh()
         if problem is not None:
-            self.log(f"doStep discarded, state unchanged: {problem}", Fmi2Status.discard)
-            self._machine = STEP_FAILED   # FMI 2.0: restore an FMU state or reset
-            return False
-        self._time = float(current_time) + float(step_size)
-        return True
+            for name, value in saved.items():
+                setattr(self, "_" + name, value)
+        return problem
 
-    def terminate(self):
-        if self._refused("fmi2Terminate", (STEP_COMPLETE, STEP_FAILED)) is None:
-            self._machine = TERMINATED
-
-    def _check_step(self, t, h):
-        problem = step_problem(self._time, t, h) or changed_parameter(self, self._fixed) or self._check_inputs()
+    def check_step(self, t, h):
+        problem = super().check_step(t, h)
         if problem is None and "max_internal_step" in self._fixed:
             n = math.ceil(float(h) / self._fixed["max_internal_step"] - 1e-9)
             if n > MAX_SUBSTEPS:
@@ -216,12 +145,6 @@ class Component(RobustAccess, Fmi2Slave):
                            f"{self._fixed['max_internal_step']!r} s, more than the limit of {MAX_SUBSTEPS} per "
                            "fmi2DoStep; take shorter communication steps or a larger max_internal_step")
         return problem
-
-    def _check_inputs(self):
-        for name, unit, _, _ in self.INPUTS:
-            if not finite(getattr(self, name)):
-                return f"input {name}={getattr(self, name)!r} {unit} is not a finite number"
-        return None
 
     def _provisional_outputs(self):
         """Outputs in initialization mode, from the parameters and inputs set so far (a
@@ -247,11 +170,8 @@ class Component(RobustAccess, Fmi2Slave):
         """The outputs of the current internal state and inputs, as floats (non-finite ones too)."""
         return {name: float(value) for name, value in self.outputs(p).items()}
 
-    # ------------------------------------------------------------------ variable access
-    def get_real(self, vrs):
-        if self._machine not in READABLE:
-            self._refused("fmi2GetReal", READABLE)     # the values are returned all the same
-        elif self._machine != ERROR and (self.FEEDTHROUGH or self._fixed is None):
+    def update_outputs_for_read(self):
+        if self._machine != ERROR and (self.FEEDTHROUGH or self._fixed is None):
             try:
                 if self._fixed is not None:  # direct feedthrough: outputs follow the inputs
                     for name, value in self._computed_outputs(self._fixed).items():
@@ -260,18 +180,9 @@ class Component(RobustAccess, Fmi2Slave):
                     self._provisional_outputs()
             except Exception as exc:  # noqa: BLE001
                 self._error(f"fmi2GetReal: {type(exc).__name__}: {exc}")
-        values = []
-        for vr in vrs:
-            var = self.vars.get(vr)
-            if isinstance(var, Real):
-                values.append(float(var.getter()))
-            else:
-                self._error(f"fmi2GetReal: no Real variable has value reference {vr}")
-                values.append(math.nan)
-        return values
 
     # ------------------------------------------------------------------ FMU state (JSON)
-    def _get_fmu_state(self):
+    def fmu_state(self):
         names = [v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS]
         if self._fixed is not None and self.FEEDTHROUGH and self._machine != ERROR:
             try:  # outputs with direct feedthrough as of the current inputs (consistent state)
@@ -279,44 +190,37 @@ class Component(RobustAccess, Fmi2Slave):
                     setattr(self, name, value)
             except Exception:  # noqa: BLE001 - never raise; the state is checked when set
                 pass
-        try:
-            return seal_state({"format": STATE_FORMAT, "model": type(self).__name__, "machine": self._machine,
-                               "time": self._time, "variables": {n: float(getattr(self, n)) for n in names},
-                               "state": {n: float(getattr(self, "_" + n)) for n in self.STATE},
-                               "fixed": None if self._fixed is None else dict(self._fixed), "fault": self._fault})
-        except Exception as exc:  # noqa: BLE001 - never raise; a state fmi2SetFMUstate refuses
-            self._error(f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}")
-            return {"format": None, "error": f"fmi2GetFMUstate failed: {type(exc).__name__}: {exc}"}
+        return {"format": STATE_FORMAT, "model": type(self).__name__, "machine": self._machine,
+                "time": self._time, "variables": {n: float(getattr(self, n)) for n in names},
+                "state": {n: float(getattr(self, "_" + n)) for n in self.STATE},
+                "fixed": None if self._fixed is None else dict(self._fixed), "fault": self._fault}
 
-    def _set_fmu_state(self, state):
-        # Everything is parsed and checked before anything is assigned, and nothing raises:
-        # a Python exception here would become fmi2Fatal (see the module docstring).
+    def state_identity_problem(self, state):
+        if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
+                and state.get("model") == type(self).__name__):
+            return "not a state of this FMU" + (f" ({state['error']})" if isinstance(state, dict)
+                                                and "error" in state else "")
+        return None
+
+    def restore_fmu_state(self, state):
+        # The check assigns tentatively: undone if the state is refused (or the check raises).
         saved = {name: getattr(self, name) for name in self._state_attributes()}
         try:
             problem = self._state_problem(state)
         except Exception as exc:  # noqa: BLE001 - never raise
             problem = f"{type(exc).__name__}: {exc}"
         if problem is not None:
-            for name, value in saved.items():   # the check assigns tentatively: undo it
+            for name, value in saved.items():
                 setattr(self, name, value)
-            self._error(f"fmi2SetFMUstate: the state was refused: {problem}")
-            return
-        self._machine, self._fault = state["machine"], state["fault"]
+        return problem
 
     def _state_attributes(self):
         return ([v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS] + ["_" + n for n in self.STATE]
                 + ["_time", "_fixed"])
 
     def _state_problem(self, state):
-        """Why ``state`` is not a state this instance can be in, or None (the state is then
-        assigned, except its state-machine fields)."""
-        if not (isinstance(state, dict) and state.get("format") == STATE_FORMAT
-                and state.get("model") == type(self).__name__):
-            return "not a state of this FMU" + (f" ({state['error']})" if isinstance(state, dict)
-                                                and "error" in state else "")
-        problem = seal_problem(state)
-        if problem is not None:
-            return problem
+        """Why the sealed ``state`` of this component is not a state this instance can be in,
+        or None (the state is then assigned, except its state-machine fields)."""
         names = [v[0] for v in self.INPUTS + self.PARAMETERS + self.OUTPUTS]
         variables, internal, fixed = state.get("variables"), state.get("state"), state.get("fixed")
         if not (isinstance(variables, dict) and set(variables) == set(names)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 
 from .fmi_common import Component, contract_tables, rk4
-from .fmu_contract import INDUCTION_MOTOR
+from gearmodel.fmu_contract import INDUCTION_MOTOR
 
 
 class InductionMotor(Component):

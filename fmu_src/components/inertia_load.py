@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 
 from .fmi_common import Component, contract_tables, rk4
-from .fmu_contract import INERTIA_LOAD
+from gearmodel.fmu_contract import INERTIA_LOAD
 
 
 class InertiaLoad(Component):

@@ -16,7 +16,7 @@ Typical values: a solid steel shaft of diameter D and length L has k = G pi D^4 
 from __future__ import annotations
 
 from .fmi_common import Component, contract_tables
-from .fmu_contract import TORSIONAL_SPRING_DAMPER
+from gearmodel.fmu_contract import TORSIONAL_SPRING_DAMPER
 
 
 class TorsionalSpringDamper(Component):
