@@ -30,6 +30,7 @@
 #include <string.h>
 
 #include "dense.h"
+#include "fmu_config.h"   /* VR_<NAME>: value references from the contract */
 #include "model.h"
 #include "sha256.h"
 
@@ -39,13 +40,6 @@
 #else
 #define HOT_INLINE static inline
 #endif
-
-/* Value references: the order of gearmodel/fmu_contract.py HELICAL_GEAR_PAIR. */
-enum {
-    VR_T1, VR_T2, VR_MU, VR_C_MESH, VR_K_BEARING, VR_C_BEARING, VR_M1, VR_M2, VR_J1, VR_J2, VR_OMEGA1_START,
-    VR_MAX_INTERNAL_STEP, VR_Y1, VR_Z1, VR_THETA1, VR_Y2, VR_Z2, VR_THETA2, VR_OMEGA1, VR_OMEGA2, VR_F_MESH,
-    VR_DTE, VR_K_MESH, VR_Y1_DOT, VR_Z1_DOT, VR_Y2_DOT, VR_Z2_DOT, VR_FRICTION_POWER, N_VR
-};
 
 enum { NX = 13, NU = 7, NBUF = 24, NOUT = 36, B_U = 13, B_U3 = 17, B_C = 21, B_Y = 24, B_S2 = 28, B_S3 = 32 };
 /* Compact rows of the fused step: 0..12 (x_{n+1}) and 24..35, padded to an even count. */

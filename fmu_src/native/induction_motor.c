@@ -22,23 +22,7 @@
 #include <math.h>
 
 #include "rotor.h"
-
-/* Value references: the order of INDUCTION_MOTOR in gearmodel/fmu_contract.py
- * (inputs, parameters, outputs). */
-enum {
-    VR_TAU = 0,
-    VR_J = 1,
-    VR_OMEGA_SYNC = 2,
-    VR_T_BREAKDOWN = 3,
-    VR_S_BREAKDOWN = 4,
-    VR_PHI_START = 5,
-    VR_W_START = 6,
-    VR_MAX_INTERNAL_STEP = 7,
-    VR_PHI = 8,
-    VR_W = 9,
-    VR_TAU_EM = 10,
-    VR_P_EM = 11
-};
+#include "fmu_config.h"   /* VR_<NAME>: value references from the contract */
 
 /* Kloss torque at rotor speed w (InductionMotor.torque). */
 static double kloss_torque(const double *v, double w)

@@ -18,22 +18,7 @@
 #include <math.h>
 
 #include "rotor.h"
-
-/* Value references: the order of INERTIA_LOAD in gearmodel/fmu_contract.py
- * (inputs, parameters, outputs). */
-enum {
-    VR_TAU = 0,
-    VR_J = 1,
-    VR_K_V = 2,
-    VR_K_Q = 3,
-    VR_PHI_START = 4,
-    VR_W_START = 5,
-    VR_MAX_INTERNAL_STEP = 6,
-    VR_PHI = 7,
-    VR_W = 8,
-    VR_TAU_LOAD = 9,
-    VR_P_LOAD = 10
-};
+#include "fmu_config.h"   /* VR_<NAME>: value references from the contract */
 
 /* Load torque at speed w (InertiaLoad.load_torque). */
 static double load_torque(const double *v, double w)

@@ -17,20 +17,7 @@
 #include <stdio.h>
 
 #include "model.h"
-
-/* Value references: the order of TORSIONAL_SPRING_DAMPER in gearmodel/fmu_contract.py
- * (inputs, parameters, outputs). */
-enum {
-    VR_PHI_A = 0,
-    VR_W_A = 1,
-    VR_PHI_B = 2,
-    VR_W_B = 3,
-    VR_K = 4,
-    VR_D = 5,
-    VR_PHI_REL0 = 6,
-    VR_TAU = 7,
-    VR_P_LOSS = 8
-};
+#include "fmu_config.h"   /* VR_<NAME>: value references from the contract */
 
 struct Model {
     ModelAllocator alloc;   /* a copy: the glue's struct need not outlive this call */
