@@ -33,9 +33,11 @@ from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from gearmodel import dynamics  # noqa: E402
 from gearmodel.fmu_build import FmuConfig, build_fmu, fmu_table_for  # noqa: E402
 
+from gearmodel.fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS as DYNAMIC_PARAMETERS,  # noqa: E402
+                                    GEAR_PAIR_STATE_OUTPUTS as STATE_INDEX)
+
+#: The outputs compared with the library: the state outputs and the mesh force, DTE and stiffness.
 OUTPUTS = ("y1", "z1", "theta1", "y2", "z2", "theta2", "omega1", "omega2", "F_mesh", "dte", "k_mesh")
-STATE_INDEX = {"y1": 0, "z1": 1, "theta1": 2, "y2": 3, "z2": 4, "theta2": 5, "omega1": 8, "omega2": 11}
-DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2")
 
 
 def median_time(fn, runs: int) -> tuple[float, object]:
