@@ -416,7 +416,7 @@ def build_with_pythonfmu(script: Path, model: str, out_dir: Path, project_files,
     return final
 
 
-def _fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) -> tuple[dict, dict]:
+def fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) -> tuple[dict, dict]:
     """Start values of the parameters and inputs: the bundled library's defaults, then the config.
 
     J1, J2 from the gear blanks (``DynamicParameters.from_gear``); max_internal_step the
@@ -536,7 +536,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         (probe_dir / "__init__.py").write_text('"""Build-time probe of the FMU runtime."""\n')
         save_table(table, stage / "probe" / TABLE_FILE)
         try:
-            parameters, inputs = _fmu_defaults(_load_bundle(probe_dir, probe), stage / "probe" / TABLE_FILE,
+            parameters, inputs = fmu_defaults(_load_bundle(probe_dir, probe), stage / "probe" / TABLE_FILE,
                                                gear, config)
         finally:
             _forget_modules(probe)

@@ -322,7 +322,7 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
     with tempfile.TemporaryDirectory(prefix="gearpair_native_") as tmp:
         npz = Path(tmp) / "table.npz"
         mesh_table.save_table(table, npz)
-        parameters, inputs = fb._fmu_defaults((mesh_table, dynamics), npz, gear, config)
+        parameters, inputs = fb.fmu_defaults((mesh_table, dynamics), npz, gear, config)
         npz_bytes = npz.read_bytes()
     data = native_table_bytes(table)
     table_sha = hashlib.sha256(data[:-32]).hexdigest()

@@ -41,10 +41,10 @@ from pathlib import Path
 import numpy as np
 
 from .cli_args import OneLineParser, number, number_list
-from .sweep_io import (CsvAppender, _atomic_write, _format, _line, _manifest,  # noqa: F401 (re-exported)
-                       _resume_rows, grid, manifest_path, read_csv, read_kept_rows)
+from .sweep_io import (CsvAppender, atomic_write, format_value, csv_line, sweep_manifest,  # noqa: F401 (re-exported)
+                       resume_rows, grid, manifest_path, read_csv, read_kept_rows)
 from .sweep_point import (BEARING, COLUMNS, MAX_STEPS, MAX_WINDOW_BYTES, RECORD,  # noqa: F401 (re-exported)
-                          OperatingPoint, PointPlan, SteadyStateOptions, _check, _window_metrics, check_points,
+                          OperatingPoint, PointPlan, SteadyStateOptions, check_option, window_metrics, check_points,
                           plan_point, run_point, slowest_decay_time, start_k, static_mesh_force)
 
 #: Seconds between two progress lines on stderr when it is not a terminal.
@@ -156,14 +156,14 @@ def sweep(fmu, points, out_csv, options: SteadyStateOptions = SteadyStateOptions
     data = Path(fmu).read_bytes()
     digest = hashlib.sha256(data).hexdigest()
     check_points(fmu, points, options)
-    manifest = _manifest(digest, read_model_description(str(fmu)).guid, points, options)
-    kept = _resume_rows(out_csv, manifest, points) if resume and out_csv.exists() else []
+    manifest = sweep_manifest(digest, read_model_description(str(fmu)).guid, points, options)
+    kept = resume_rows(out_csv, manifest, points) if resume and out_csv.exists() else []
     mpath = manifest_path(out_csv)
     if not kept:
         mpath.unlink(missing_ok=True)  # the CSV is replaced first: a crash in between leaves no stale manifest
     writer = CsvAppender(out_csv, kept)
     if not kept:
-        _atomic_write(mpath, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
+        atomic_write(mpath, (json.dumps(manifest, indent=1) + "\n").encode("utf-8"))
     done = {r["index"] for r in kept}
     todo = [(i, p) for i, p in enumerate(points) if i not in done]
     rows = list(kept)

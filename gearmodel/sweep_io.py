@@ -5,7 +5,7 @@ the header and kept rows atomically, then one fsynced ``O_APPEND`` write per fin
 so a crash leaves at most an unterminated last line (dropped by :func:`read_kept_rows`). The
 manifest next to it (:func:`manifest_path`, ``sweep.csv`` -> ``sweep.json``) records what the
 sweep is (FMU SHA-256 and GUID, steady-state options, points) and lets a resumed sweep check
-that it is the same one (:func:`_resume_rows`). Used by :func:`gearmodel.sweep.sweep`; every
+that it is the same one (:func:`resume_rows`). Used by :func:`gearmodel.sweep.sweep`; every
 name is re-exported by :mod:`gearmodel.sweep`.
 """
 from __future__ import annotations
@@ -25,15 +25,15 @@ def grid(speeds, torques, mus) -> list:
     return [OperatingPoint(float(s), float(t), float(m)) for m in mus for t in torques for s in speeds]
 
 
-def _format(value) -> str:
+def format_value(value) -> str:
     return str(value) if isinstance(value, int) else repr(float(value))
 
 
-def _line(row: dict) -> str:
-    return ",".join(_format(row[c]) for c in COLUMNS) + "\n"
+def csv_line(row: dict) -> str:
+    return ",".join(format_value(row[c]) for c in COLUMNS) + "\n"
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
+def atomic_write(path: Path, data: bytes) -> None:
     """``path`` holds ``data`` or, after a crash, its previous content: never a mix."""
     part = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
@@ -56,11 +56,11 @@ class CsvAppender:
     def __init__(self, path, rows=()):
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.path, (",".join(COLUMNS) + "\n" + "".join(_line(r) for r in rows)).encode("utf-8"))
+        atomic_write(self.path, (",".join(COLUMNS) + "\n" + "".join(csv_line(r) for r in rows)).encode("utf-8"))
         self._fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
 
     def write(self, row: dict) -> None:
-        data = _line(row).encode("utf-8")
+        data = csv_line(row).encode("utf-8")
         while data:
             data = data[os.write(self._fd, data):]
         os.fsync(self._fd)
@@ -108,7 +108,7 @@ def manifest_path(out_csv) -> Path:
     return out_csv.with_suffix(".json") if out_csv.suffix != ".json" else out_csv.with_suffix(".sweep.json")
 
 
-def _manifest(fmu_sha256: str, guid: str, points, options: SteadyStateOptions) -> dict:
+def sweep_manifest(fmu_sha256: str, guid: str, points, options: SteadyStateOptions) -> dict:
     """What a sweep is: the FMU (SHA-256 of the file; GUID, which gearmodel derives from the
     hash of the build's inputs: table, code, start values), the options, the points."""
     return json.loads(json.dumps({
@@ -117,7 +117,7 @@ def _manifest(fmu_sha256: str, guid: str, points, options: SteadyStateOptions) -
         "points": [[p.speed, p.torque, p.mu] for p in points]}))
 
 
-def _resume_rows(out_csv: Path, manifest: dict, points) -> list:
+def resume_rows(out_csv: Path, manifest: dict, points) -> list:
     """The rows of ``out_csv`` (an earlier run of the same sweep) to keep; ``ValueError`` if it
     is not the same sweep."""
     mpath = manifest_path(out_csv)

@@ -64,7 +64,7 @@ MAX_WINDOW_BYTES = 1 << 30
 MAX_STEPS = 10 ** 9
 
 
-def _check(obj, name, lo, hi, unit="", integer=False, lo_open=True):
+def check_option(obj, name, lo, hi, unit="", integer=False, lo_open=True):
     v = getattr(obj, name)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
         raise ValueError(f"{name}={v!r} must be {'an integer' if integer else 'a number'}")
@@ -82,9 +82,9 @@ class OperatingPoint:
     mu: float
 
     def __post_init__(self):
-        _check(self, "speed", 0.0, 1e4, "rad/s")
-        _check(self, "torque", 0.0, 1e7, "N m")
-        _check(self, "mu", 0.0, 0.5, lo_open=False)
+        check_option(self, "speed", 0.0, 1e4, "rad/s")
+        check_option(self, "torque", 0.0, 1e7, "N m")
+        check_option(self, "mu", 0.0, 0.5, lo_open=False)
 
 
 @dataclass(frozen=True)
@@ -99,12 +99,12 @@ class SteadyStateOptions:
     max_time: float = 1.0
 
     def __post_init__(self):
-        _check(self, "samples_per_mesh", 7, 10000, integer=True)
-        _check(self, "samples_per_mode", 7, 10000, integer=True)
-        _check(self, "settle_factor", 0.0, 100.0, lo_open=False)
-        _check(self, "window_cycles", 0, 100000, integer=True)
-        _check(self, "tolerance", 0.0, 1.0)
-        _check(self, "max_time", 0.0, 1e3, "s")
+        check_option(self, "samples_per_mesh", 7, 10000, integer=True)
+        check_option(self, "samples_per_mode", 7, 10000, integer=True)
+        check_option(self, "settle_factor", 0.0, 100.0, lo_open=False)
+        check_option(self, "window_cycles", 0, 100000, integer=True)
+        check_option(self, "tolerance", 0.0, 1.0)
+        check_option(self, "max_time", 0.0, 1e3, "s")
 
 
 def static_mesh_force(pm, torque: float) -> float:
@@ -125,7 +125,7 @@ def slowest_decay_time(pm) -> float:
     return float(np.max(1.0 / (zeta * wn)))
 
 
-def _window_metrics(rec: np.ndarray, a: int, b: int, h: float, k_b: float, c_b: float, f_static: float) -> dict:
+def window_metrics(rec: np.ndarray, a: int, b: int, h: float, k_b: float, c_b: float, f_static: float) -> dict:
     """Metrics of the window rec[a:b]."""
     out = {}
     dte = rec[a:b, 0]
@@ -252,7 +252,7 @@ def run_point(fmu, point: OperatingPoint, options: SteadyStateOptions = SteadySt
                     rec[j] = slave.getReal(refs)
                     if stop():
                         raise KeyboardInterrupt
-                metrics = _window_metrics(rec, 0, n_win, h, pm.params.k_bearing, pm.params.c_bearing, f_static)
+                metrics = window_metrics(rec, 0, n_win, h, pm.params.k_bearing, pm.params.c_bearing, f_static)
                 windows += 1
                 if previous is not None and all(
                         abs(metrics[m] - previous[m]) <= options.tolerance * abs(metrics[m])

@@ -2,10 +2,36 @@
 life cycle (``fmu_src/slave_base.py``); their ``gearmodel`` imports become bundle-relative."""
 import ast
 import importlib
+import importlib.util
+import sys
+from pathlib import Path
 
 import pytest
 
+import gearmodel
 from gearmodel import components, fmu_build
+
+
+@pytest.fixture(autouse=True, scope="module")
+def fmu_src_package():
+    """``gearmodel.fmu_src`` as the installed package has it (pyproject maps fmu_src/ there).
+    Run from a source checkout, the checkout's gearmodel/ comes first on sys.path and has no
+    fmu_src: map the checkout's fmu_src/ under that name, as the installation does."""
+    try:
+        importlib.import_module("gearmodel.fmu_src")
+        yield
+        return
+    except ModuleNotFoundError:
+        pass
+    root = Path(gearmodel.__file__).resolve().parent.parent / "fmu_src"
+    spec = importlib.util.spec_from_file_location("gearmodel.fmu_src", root / "__init__.py",
+                                                  submodule_search_locations=[str(root)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["gearmodel.fmu_src"] = module
+    spec.loader.exec_module(module)
+    yield
+    for name in [n for n in sys.modules if n == "gearmodel.fmu_src" or n.startswith("gearmodel.fmu_src.")]:
+        del sys.modules[name]
 
 SLAVES = {"gearmodel.fmu_src.helical_gear_pair": "HelicalGearPair",
           "gearmodel.fmu_src.components.induction_motor": "InductionMotor",
