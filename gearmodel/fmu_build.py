@@ -31,7 +31,6 @@ The build configuration (schema, parsing, type and range checks) is
 from __future__ import annotations
 
 import ast
-import hashlib
 import importlib
 import json
 import math
@@ -47,6 +46,9 @@ from gearmodel.fmu_config import (DEFAULT_EXPERIMENT, DEFAULT_TORQUE_FACTOR,  # 
                                   _check_number, _check_table, as_config)
 from gearmodel.fmu_contract import GEAR_PAIR_DYNAMIC_PARAMETERS, HELICAL_GEAR_PAIR  # noqa: F401
 from gearmodel.geometry import GearPair
+from gearmodel.table_cache import (FMU_TABLE_PHASES, TABLE_MODULES, canonical, default_cache_dir,  # noqa: F401
+                                   fmu_table_for, library_fingerprint, mesh_table_for, private_directory,
+                                   sha256_hex)
 from gearmodel.mesh_table import MeshTable, load_table, save_table
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -91,96 +93,6 @@ freed under the live module (a crash of the host).
 globals().setdefault("_namespace_refs", []).append(globals())
 from {package}.slave import {model}  # noqa: E402,F401
 '''
-
-
-# ---------------------------------------------------------------------- mesh table (cached)
-def _sha256(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
-
-
-def _canonical(obj) -> bytes:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":")).encode()
-
-
-#: The modules the mesh-table build depends on: a change in any of them invalidates the cache.
-TABLE_MODULES = ("geometry", "tooth_profile", "compliance", "load_sharing", "mesh_table")
-
-
-def library_fingerprint() -> str:
-    """SHA-256 over the sources of the modules the mesh-table build uses (TABLE_MODULES)."""
-    h = hashlib.sha256()
-    pkg = Path(gearmodel.__file__).parent
-    for name in TABLE_MODULES:
-        path = pkg / f"{name}.py"
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
-
-
-def default_cache_dir() -> Path:
-    """``$GEARMODEL_CACHE`` or ``~/.cache/gearmodel``."""
-    env = os.environ.get("GEARMODEL_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "gearmodel"
-
-
-def private_directory(path: Path) -> bool:
-    """Create ``path`` (mode 0700) if needed; True if it is a directory owned by this user
-    that nobody else can write to (so that what is read from it was written by us)."""
-    try:
-        path.mkdir(mode=0o700, parents=True, exist_ok=True)
-        st = path.stat()
-    except OSError:
-        return False
-    owner_ok = not hasattr(os, "getuid") or st.st_uid == os.getuid()
-    return path.is_dir() and owner_ok and not (st.st_mode & 0o022)
-
-
-def mesh_table_for(config: FmuConfig, cache_dir=None) -> MeshTable:
-    """The mesh table of ``config``, from ``cache_dir`` when an identical build is cached.
-
-    The cache key hashes the gear set, the table options and the library sources. A cached
-    file is used only if the cache directory is private (owned by this user, writable by
-    nobody else: a file planted there by someone else is never read), its content hash
-    checks, and its recorded gear set, options and nominal torque are exactly the
-    request's; otherwise the table is rebuilt (and cached only in a private directory).
-    """
-    from gearmodel.load_sharing import MeshOptions
-    from gearmodel.mesh_table import mesh_stiffness_table
-
-    cache_dir = Path(default_cache_dir() if cache_dir is None else cache_dir)
-    gear = config.gear_pair()
-    options = MeshOptions(**{k: v for k, v in config.table.items() if k != "torque"})
-    torque = float(config.table.get("torque", 1000.0))
-    key = _sha256(_canonical({"gear": gear.to_dict(), "table": config.table,
-                              "library": library_fingerprint()}))[:24]
-    path = cache_dir / f"mesh_table_{key}.npz"
-    private = private_directory(cache_dir)
-    if private and path.is_file():
-        try:
-            cached = load_table(path)
-            if (cached.gear == gear.to_dict() and cached.options == options.to_dict()
-                    and float(cached.scalars["torque_nominal"]) == torque):
-                return cached
-        except ValueError:
-            pass  # corrupt, stale or another request's: rebuild below
-    table = mesh_stiffness_table(gear=gear, options=options, torque=torque)
-    if private:
-        save_table(table, path)
-    return table
-
-
-#: Phases of the FMUs' tables: the computed table, spline-resampled (mesh_table.resample_table)
-#: so that the FMUs' stepper needs fewer sub-steps for the same accuracy.
-FMU_TABLE_PHASES = 2048
-
-
-def fmu_table_for(config: FmuConfig, cache_dir=None) -> MeshTable:
-    """The table an FMU of ``config`` carries: :func:`mesh_table_for`, resampled to
-    FMU_TABLE_PHASES phases by a periodic cubic spline (unless computed that finely)."""
-    from gearmodel.mesh_table import resample_table
-
-    table = mesh_table_for(config, cache_dir)
-    return table if table.phase.size >= FMU_TABLE_PHASES else resample_table(table, FMU_TABLE_PHASES)
 
 
 # ---------------------------------------------------------------------- runtime bundle
@@ -516,7 +428,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
     support = slave_support_sources()
     slave_source = bundle_source(SLAVE_SOURCE.read_text(encoding="utf-8"), "slave",
                                  bundled=RUNTIME_MODULES + SLAVE_SUPPORT_MODULES, allowed=("numpy", "pythonfmu"))
-    code_hash = _sha256(_canonical({"slave": slave_source, **support, "runtime": bundled,
+    code_hash = sha256_hex(canonical({"slave": slave_source, **support, "runtime": bundled,
                                     "pythonfmu": pythonfmu_version}))
     table_hash = table.content_hash
     limit_factor = float(config.limits.get("torque_factor", DEFAULT_TORQUE_FACTOR))
@@ -541,7 +453,7 @@ def build_fmu(config=None, out_dir="dist", cache_dir=None, table: MeshTable | No
         finally:
             _forget_modules(probe)
 
-        build_hash = _sha256(_canonical({"code": code_hash, "table": table_hash, "parameters": parameters,
+        build_hash = sha256_hex(canonical({"code": code_hash, "table": table_hash, "parameters": parameters,
                                          "inputs": inputs, "experiment": experiment,
                                          "torque_factor": limit_factor}))
         tag = build_hash[:12]
