@@ -47,7 +47,8 @@ if not NATIVE_DIR.is_dir():  # installed: fmu_src ships as gearmodel.fmu_src
     NATIVE_DIR = Path(__file__).resolve().parent / "fmu_src" / "native"
 
 #: Sources shared by every native FMU.
-COMMON_SOURCES = ("fmi2_api.h", "model.h", "fmi2_glue.c", "sha256.h", "sha256.c", "dense.h", "dense.c")
+COMMON_SOURCES = ("fmi2_api.h", "model.h", "fmi2_glue.c", "sha256.h", "sha256.c", "dense.h", "dense.c",
+                  "unit_support.h", "unit_support.c")
 #: Model unit(s) of each FMU (the inertia-like components share rotor.c).
 MODEL_SOURCES = {
     "HelicalGearPair": ("helical_gear_pair.c",),
@@ -222,11 +223,16 @@ def model_description(contract: Contract, starts: dict, guid: str, description: 
 
 
 # ---------------------------------------------------------------------- compile and package
+def compiled_sources(model_name: str) -> list:
+    """The C files of one FMU's library (shared ones, its unit(s), the generated config),
+    also listed as the model description's SourceFiles."""
+    return [f for f in (*COMMON_SOURCES, *MODEL_SOURCES[model_name]) if f.endswith(".c")] + ["fmu_config.c"]
+
+
 def compile_library(model_name: str, src_dir: Path, out: Path, cc: str | None = None, extra_flags=(),
                     target: str = "native") -> Path:
     """Compile the FMU's shared library from ``src_dir`` into ``out``; return ``out``."""
-    units = [f for f in MODEL_SOURCES[model_name] if f.endswith(".c")]
-    sources = [str(src_dir / n) for n in ("fmi2_glue.c", "sha256.c", "dense.c", *units, "fmu_config.c")]
+    sources = [str(src_dir / n) for n in compiled_sources(model_name)]
     if target == "win64":
         cmd = [MINGW, "-shared", *[f for f in CFLAGS if f not in ("-fPIC", "-fvisibility=hidden")],
                "-o", str(out), *sources, "-lm"]
@@ -266,7 +272,7 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
         if shutil.which(MINGW):
             binaries[f"binaries/win64/{name}.dll"] = compile_library(name, src, stage / "lib.dll", target="win64")
         md = model_description(contract, starts, guid, description, version,
-                               ["fmi2_glue.c", "sha256.c", "dense.c", *MODEL_SOURCES[name], "fmu_config.c"],
+                               compiled_sources(name),
                                experiment)
         tmp_fmu = out_dir / f".{name}.{os.getpid()}.native.fmu"
         with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:

@@ -5,30 +5,15 @@
  * fmu_src/components/fmi_common.py, so that the native and the pythonfmu components
  * agree bit for bit. */
 #include <math.h>
-#include <stdarg.h>
-#include <stdio.h>
 
 #include "rotor.h"
+#include "unit_support.h"
 
 struct Model {
     ModelAllocator alloc;   /* a copy: the glue's struct need not outlive model_new */
-    double values_J, max_internal_step;
+    double max_internal_step;
     int prepared;
 };
-
-#if defined(__GNUC__)
-__attribute__((format(printf, 3, 4)))
-#endif
-static int fail(char *msg, size_t msg_len, const char *fmt, ...)
-{
-    va_list ap;
-    if (msg != NULL && msg_len > 0) {
-        va_start(ap, fmt);
-        vsnprintf(msg, msg_len, fmt, ap);
-        va_end(ap);
-    }
-    return 1;
-}
 
 /* x' = f(x) with the input tau held. */
 static void deriv(const double *values, double tau, const double x[ROTOR_N_STATES], double dx[ROTOR_N_STATES])
@@ -60,19 +45,8 @@ size_t model_n_states(void) { return ROTOR_N_STATES; }
 
 Model *model_new(const char *resource_dir, const ModelAllocator *alloc, char *msg, size_t msg_len)
 {
-    Model *m;
-    (void)resource_dir;   /* the rotors need no resources */
-    if (alloc == NULL || alloc->calloc_fn == NULL || alloc->free_fn == NULL) {
-        fail(msg, msg_len, "no memory functions were given");
-        return NULL;
-    }
-    m = (Model *)alloc->calloc_fn(1, sizeof *m);
-    if (m == NULL) {
-        fail(msg, msg_len, "out of memory allocating the %s", rotor_definition.name);
-        return NULL;
-    }
-    m->alloc = *alloc;
-    return m;
+    (void)resource_dir;   /* no resources */
+    return (Model *)unit_allocate(alloc, sizeof(Model), rotor_definition.name, msg, msg_len);
 }
 
 void model_free(Model *m)
@@ -83,7 +57,7 @@ void model_free(Model *m)
 /* Nothing to check beyond the contract ranges (the Python slaves check only those). */
 int model_prepare(Model *m, const double *values, char *msg, size_t msg_len)
 {
-    if (m == NULL || values == NULL) return fail(msg, msg_len, "model_prepare was called without a model or values");
+    if (m == NULL || values == NULL) return unit_fail(msg, msg_len, "model_prepare was called without a model or values");
     m->max_internal_step = values[rotor_definition.vr_max_internal_step];
     m->prepared = 1;
     return 0;
@@ -110,11 +84,11 @@ int model_step(Model *m, const double *values, double t, double h, const double 
     double x[ROTOR_N_STATES], n_real;
     long n;
     (void)t;
-    if (!m->prepared) return fail(msg, msg_len, "model_step was called before model_prepare");
-    if (!(isfinite(h) && h > 0.0)) return fail(msg, msg_len, "the step size %.15g s is not finite and > 0", h);
+    if (!m->prepared) return unit_fail(msg, msg_len, "model_step was called before model_prepare");
+    if (!(isfinite(h) && h > 0.0)) return unit_fail(msg, msg_len, "the step size %.15g s is not finite and > 0", h);
     n_real = ceil(h / m->max_internal_step - 1e-9);
     if (!(n_real <= (double)MODEL_MAX_SUBSTEPS))
-        return fail(msg, msg_len, "the step size %.15g s would need %.15g internal steps of "
+        return unit_fail(msg, msg_len, "the step size %.15g s would need %.15g internal steps of "
                     "max_internal_step=%.15g s (at most %ld are allowed)",
                     h, n_real, m->max_internal_step, MODEL_MAX_SUBSTEPS);
     n = n_real < 1.0 ? 1 : (long)n_real;
@@ -123,7 +97,7 @@ int model_step(Model *m, const double *values, double t, double h, const double 
     rk4(values, values[d->vr_tau], h / (double)n, n, x);
     /* as the Python slaves: refuse a step whose state or outputs are not finite */
     if (!(isfinite(x[ROTOR_PHI]) && isfinite(x[ROTOR_W]) && isfinite(d->law(values, x[ROTOR_W]) * x[ROTOR_W])))
-        return fail(msg, msg_len, "the step of %.15g s ends in a non-finite state or output "
+        return unit_fail(msg, msg_len, "the step of %.15g s ends in a non-finite state or output "
                     "(phi=%g rad, w=%g rad/s)", h, x[ROTOR_PHI], x[ROTOR_W]);
     state_out[ROTOR_PHI] = x[ROTOR_PHI];
     state_out[ROTOR_W] = x[ROTOR_W];

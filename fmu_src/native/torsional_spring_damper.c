@@ -13,48 +13,21 @@
  * step only succeeds. (A solid steel shaft of diameter D and length L has
  * k = G pi D^4 / (32 L), G = 80 GPa; an elastic coupling adds its own stiffness in
  * series.) */
-#include <stdarg.h>
-#include <stdio.h>
 
 #include "model.h"
+#include "unit_support.h"
 #include "fmu_config.h"   /* VR_<NAME>: value references from the contract */
 
 struct Model {
     ModelAllocator alloc;   /* a copy: the glue's struct need not outlive this call */
 };
 
-/* Write one sentence into msg (at most msg_len bytes, terminated); return 1 (failure). */
-#if defined(__GNUC__)
-__attribute__((format(printf, 3, 4)))
-#endif
-static int fail(char *msg, size_t msg_len, const char *fmt, ...)
-{
-    va_list ap;
-    if (msg != NULL && msg_len > 0) {
-        va_start(ap, fmt);
-        vsnprintf(msg, msg_len, fmt, ap);
-        va_end(ap);
-    }
-    return 1;
-}
-
 size_t model_n_states(void) { return 0; }
 
 Model *model_new(const char *resource_dir, const ModelAllocator *alloc, char *msg, size_t msg_len)
 {
-    Model *m;
-    (void)resource_dir; /* the spring-damper needs no resources */
-    if (alloc == NULL || alloc->calloc_fn == NULL || alloc->free_fn == NULL) {
-        fail(msg, msg_len, "no memory functions were given");
-        return NULL;
-    }
-    m = (Model *)alloc->calloc_fn(1, sizeof *m);
-    if (m == NULL) {
-        fail(msg, msg_len, "out of memory allocating the torsional spring-damper");
-        return NULL;
-    }
-    m->alloc = *alloc;
-    return m;
+    (void)resource_dir;   /* no resources */
+    return (Model *)unit_allocate(alloc, sizeof(Model), "torsional spring-damper", msg, msg_len);
 }
 
 void model_free(Model *m)
@@ -66,7 +39,7 @@ void model_free(Model *m)
  * nothing to precompute: the outputs are read from ``values`` when they are needed. */
 int model_prepare(Model *m, const double *values, char *msg, size_t msg_len)
 {
-    if (m == NULL || values == NULL) return fail(msg, msg_len, "model_prepare was called without a model or values");
+    if (m == NULL || values == NULL) return unit_fail(msg, msg_len, "model_prepare was called without a model or values");
     return 0;
 }
 
