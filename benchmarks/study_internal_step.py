@@ -56,12 +56,11 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from gearmodel import dynamics as dy  # noqa: E402
+from study_common import DT, T1, dte_errors as errors, run_grid  # noqa: E402,F401
 from gearmodel.geometry import GearPair  # noqa: E402
 from gearmodel.mesh_table import MeshTable, mesh_stiffness_table  # noqa: E402
 
-T1 = 1000.0
 OMEGA1 = 31.56
-DT = 1e-3
 HORIZON = 1.0           # s, main runs
 HORIZON_SPEED = 0.3     # s, robustness runs at other speeds
 HORIZON_PROBE = 0.2     # s, off-grid probe
@@ -125,27 +124,6 @@ def reference(task):
     t0 = time.perf_counter()
     ref = dy.reference_solution(x0, t_eval, T1, T2, pm)  # DOP853, rtol 1e-10
     return name, dy.mesh_outputs(ref, pm)["dte"], time.perf_counter() - t0
-
-
-def run_grid(pm, x0, T2, n, horizon, dt=DT):
-    """DTE at the communication grid, advance with max_step = dt / n."""
-    m = int(round(horizon / dt))
-    x = x0
-    xs = [x]
-    h = dt / n
-    for i in range(m):
-        x = dy.advance(x, i * dt, dt, T1, T2, pm, max_step=h)
-        xs.append(x)
-    assert dy.internal_step(pm, dt, h)[0] == n
-    return dy.mesh_outputs(np.array(xs), pm)["dte"]
-
-
-def errors(d, dr):
-    """(max % full, max % second half, rms % full) against the reference DTE dr."""
-    ac = math.sqrt(np.mean((dr - dr.mean()) ** 2))
-    e = np.abs(d - dr) / ac * 100.0
-    half = e.size // 2
-    return float(e.max()), float(e[half:].max()), float(np.sqrt(np.mean(e ** 2)))
 
 
 def alias_indicator(pm, n, speed=1.0, oversample=64):

@@ -62,13 +62,12 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from gearmodel import dynamics as dy  # noqa: E402
+from study_common import DT, T1, err_pct, grid_of, run_grid  # noqa: E402,F401
 from gearmodel.geometry import GearPair  # noqa: E402
 from gearmodel.load_sharing import MeshOptions  # noqa: E402
-from gearmodel.mesh_table import MeshTable, mesh_stiffness_table  # noqa: E402
+from gearmodel.mesh_table import MeshTable, mesh_stiffness_table, resample_table  # noqa: E402,F401
 
-T1 = 1000.0
 OMEGA1 = 31.56
-DT = 1e-3
 HORIZON = 1.0           # s, nominal speed
 HORIZON_SPEED = 0.3     # s, other speeds
 HORIZON_CHECK = 0.3     # s, reference check
@@ -88,28 +87,12 @@ ORIG_N = 256
 _TABLES = {}
 
 
-def _resample(tab: MeshTable, n_fine: int) -> MeshTable:
-    from scipy.interpolate import CubicSpline
-    ph2 = np.arange(n_fine) / n_fine
-
-    def rs(a):
-        a = np.asarray(a, dtype=float)
-        ax = a.ndim - 1
-        cs = CubicSpline(np.r_[tab.phase, 1.0], np.concatenate([a, a[..., :1]], axis=ax),
-                         bc_type="periodic", axis=ax)
-        return cs(ph2)
-
-    return MeshTable(phase=ph2, mu=tab.mu, k_mesh=rs(tab.k_mesh), ste=rs(tab.ste), fric_n=rs(tab.fric_n),
-                     fric_l1=rs(tab.fric_l1), fric_l2=rs(tab.fric_l2), contact_length=rs(tab.contact_length),
-                     scalars=dict(tab.scalars), gear=dict(tab.gear), options=dict(tab.options))
-
-
 def table(variant: str) -> MeshTable:
     if variant not in _TABLES:
         if variant == "orig256":
             t = mesh_stiffness_table(GearPair())
         elif variant.startswith("spline"):
-            t = _resample(table("orig256"), int(variant[6:]))
+            t = resample_table(table("orig256"), int(variant[6:]))
         elif variant == "slices256":
             t = mesh_stiffness_table(GearPair(), MeshOptions(n_slices=256))
         else:
@@ -142,25 +125,6 @@ def reference(pm, x0, t_eval, T2, max_step, rtol=1e-10):
     if not sol.success:
         raise RuntimeError(sol.message)
     return dy.mesh_outputs(sol.y.T, pm)["dte"]
-
-
-def run_grid(pm, x0, T2, n, horizon):
-    m = int(round(horizon / DT))
-    x, xs, h = x0, [x0], DT / n
-    for i in range(m):
-        x = dy.advance(x, i * DT, DT, T1, T2, pm, max_step=h)
-        xs.append(x)
-    assert dy.internal_step(pm, DT, h)[0] == n
-    return dy.mesh_outputs(np.array(xs), pm)["dte"]
-
-
-def err_pct(d, dr):
-    ac = math.sqrt(np.mean((dr - dr.mean()) ** 2))
-    return float(np.abs(d - dr).max() / ac * 100.0)
-
-
-def grid_of(horizon):
-    return np.arange(int(round(horizon / DT)) + 1) * DT
 
 
 def task(args):

@@ -52,13 +52,12 @@ import numpy as np
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
 from gearmodel import dynamics as dy  # noqa: E402
+from study_common import DT, T1, err_pct, run_grid  # noqa: E402,F401
 from gearmodel.geometry import GearPair  # noqa: E402
 from gearmodel.load_sharing import MeshOptions  # noqa: E402
 from gearmodel.mesh_table import mesh_stiffness_table  # noqa: E402
 
-T1 = 1000.0
 OMEGA1 = 31.56
-DT = 1e-3
 HORIZON = 1.0           # s, nominal speed
 HORIZON_SPEED = 0.3     # s, other speeds
 THRESHOLD = 0.1         # %
@@ -87,21 +86,6 @@ def model(n_phase, speed):
     pm_free = dataclasses.replace(pm, h_max=1.0, _cache={})
     x0 = dy.static_equilibrium(pm, None, T1=T1, omega1=w)
     return pm, pm_free, x0, dy.mean_load_torque(pm, T1)
-
-
-def run_grid(pm, x0, T2, n, horizon):
-    m = int(round(horizon / DT))
-    x, xs, h = x0, [x0], DT / n
-    for i in range(m):
-        x = dy.advance(x, i * DT, DT, T1, T2, pm, max_step=h)
-        xs.append(x)
-    assert dy.internal_step(pm, DT, h)[0] == n
-    return dy.mesh_outputs(np.array(xs), pm)["dte"]
-
-
-def err_pct(d, dr):
-    ac = math.sqrt(np.mean((dr - dr.mean()) ** 2))
-    return float(np.abs(d - dr).max() / ac * 100.0)
 
 
 def task(args):
