@@ -19,7 +19,10 @@ speed-regulated load in an FMU; T2 is the load). Ranges are those of Parameters3
 narrowed where the 6-DOF contract narrows the same quantity (and for the same reason).
 Outputs: the 6-DOF FMU's continuous outputs under the same names, the off-line-of-action
 displacements and velocities, the tilts, and per gear the bearing forces (x, y, z) and
-tilting moments (about x and y), K_b q + C_b qdot (:func:`gearmodel.dynamics3d.bearing_loads`).
+tilting moments (about x and y, about the body centre), K_b q + C_b qdot
+(:func:`gearmodel.dynamics3d.bearing_loads`). The gears' axial offsets from the mid-span of
+their bearings (``bearing_offset1``, ``bearing_offset2``) come last in the list (added after
+the outputs); k_tilt and c_tilt are the bearing pair's about its mid-span point.
 This module imports only the standard library: it is bundled into the pythonfmu FMU.
 
 References
@@ -53,6 +56,10 @@ def _bearing_outputs(gear: int, body: str) -> tuple:
            for d in ("x", "y")])
 
 
+#: The bearing span [m] of the FMU: gearmodel.dynamics3d.DEFAULT_BEARING_SPAN (this module
+#: imports no numpy; tests/test_fmu_3d.py checks the two are equal). It bounds the offsets.
+BEARING_SPAN = 0.12
+
 #: The 3-D gear pair. Starts of None come from the build (table, blanks, resolved defaults).
 HELICAL_GEAR_PAIR_3D = Contract(
     "HelicalGearPair3D",
@@ -72,8 +79,8 @@ HELICAL_GEAR_PAIR_3D = Contract(
         _par("k_bearing_z", "N/m", "axial bearing stiffness, both gears", lo=1e4, hi=1e13, lo_open=False),
         _par("c_bearing_z", "N.s/m", "axial bearing damping, both gears", lo=0.0, hi=1e9, lo_open=False),
         # lower bound: two bearings of the smallest k_bearing 0.2 m apart, 1e4 (0.1)^2 N m/rad
-        _par("k_tilt", "N.m/rad", "tilting stiffness of the bearings about x and y, both gears (default: two "
-             "bearings at +-bearing_span/2)", lo=1e2, hi=1e13, lo_open=False),
+        _par("k_tilt", "N.m/rad", "tilting stiffness of the bearings about x and y at their mid-span, both gears "
+             "(default: two bearings at +-bearing_span/2)", lo=1e2, hi=1e13, lo_open=False),
         _par("c_tilt", "N.m.s/rad", "tilting damping of the bearings about x and y, both gears", lo=0.0, hi=1e9,
              lo_open=False),
         # lower bounds as the 6-DOF contract (a 10 mm steel gear)
@@ -115,6 +122,13 @@ HELICAL_GEAR_PAIR_3D = Contract(
         _out("friction_power", "W", "power dissipated by tooth friction, -Q_fric . qdot"),
         *_bearing_outputs(1, "pinion"),
         *_bearing_outputs(2, "gear"),
+        # appended after the outputs so that the earlier value references stay; the range is
+        # +-bearing_span of the library default the FMU's tilting stiffness comes from
+        _par("bearing_offset1", "m", "axial position of the pinion's centre relative to the mid-span of its two "
+             "bearings (0: midway; couples its translations with its tilts)", lo=-BEARING_SPAN, hi=BEARING_SPAN,
+             lo_open=False, hi_open=False),
+        _par("bearing_offset2", "m", "axial position of the gear's centre relative to the mid-span of its two "
+             "bearings", lo=-BEARING_SPAN, hi=BEARING_SPAN, lo_open=False, hi_open=False),
     ))
 
 #: Outputs read from the library's state vector: name -> index in
@@ -132,6 +146,7 @@ GEAR_PAIR_3D_BEARING_OUTPUTS = {f"{kind}_bearing_{d}{g}": (g - 1, c)
 #: FMU parameters passed to gearmodel.dynamics3d.Parameters3D under the same names
 #: (lock_tilt as a bool: 1 True, 0 False).
 GEAR_PAIR_3D_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "k_bearing_x", "c_bearing_x", "k_bearing_z",
-                           "c_bearing_z", "k_tilt", "c_tilt", "m1", "m2", "J1", "J2", "Jd1", "Jd2", "lock_tilt")
+                           "c_bearing_z", "k_tilt", "c_tilt", "m1", "m2", "J1", "J2", "Jd1", "Jd2", "lock_tilt",
+                           "bearing_offset1", "bearing_offset2")
 
 CONTRACTS[HELICAL_GEAR_PAIR_3D.model_name] = HELICAL_GEAR_PAIR_3D

@@ -7,7 +7,8 @@ axial; tilts psi_x, psi_y; spins), the mesh outputs of :func:`gearmodel.dynamics
 and the loads each gear puts on its bearings, in the model's axes (F_x, F_y, F_z, M_x, M_y)
 and in the gear frame of a drivetrain engineer (tangential F_t, radial F_r, axial F_a, the
 tilting moment M_t about the tangential axis, M_r about the radial axis;
-:func:`gearmodel.dynamics3d.to_gear_frame`). The summary states the static references the
+:func:`gearmodel.dynamics3d.to_gear_frame`), and the radial loads of each of a gear's two
+bearings (:func:`gearmodel.dynamics3d.bearing_reactions`, the lever rule). The summary states the static references the
 bearing-load means are compared with: the textbook helical force components (Shigley
 section 13-16, Niemann & Winter [9 of gearmodel.dynamics3d]) and the model's own statics
 averaged over the mesh cycle. The mesh-order content of a signal is its least-squares
@@ -63,6 +64,15 @@ BEARING_COMPONENTS = {
     "M_x": ("N m", "bearing moment about x"),
     "M_y": ("N m", "bearing moment about y"),
 }
+#: Per-bearing radial loads (bearing A at z_A = -L/2 - e, B at z_B = L/2 - e from the body
+#: centre; :func:`gearmodel.dynamics3d.bearing_reactions`), key <component><A|B><gear>.
+BEARING_REACTIONS = {
+    f"{c}{b}": (unit, f"bearing {b} ({where}): {what}")
+    for b, where in (("A", "at z = -L/2 - e"), ("B", "at z = +L/2 - e"))
+    for c, unit, what in (("F_t", "N", "tangential force"), ("F_r", "N", "radial force (positive towards the gear "
+                                                                               "centre)"),
+                          ("F_res", "N", "resultant radial load |(F_t, F_r)|"), ("F_x", "N", "force along x"),
+                          ("F_y", "N", "force along y"))}
 GEAR_NAMES = {1: "pinion", 2: "gear"}
 #: Displacements in the summary: the translations, the tilts and the DTE.
 DISPLACEMENTS = ("x1", "y1", "z1", "x2", "y2", "z2", "psi_x1", "psi_y1", "psi_x2", "psi_y2", "dte")
@@ -71,7 +81,8 @@ SERIES_UNITS_3D = {"t": "s", **dict(zip(d3.STATE_NAMES, d3.STATE_UNITS)),
                    "dte": "m", "F_mesh": "N", "k_mesh": "N/m", "lever": "m", "phase": "1",
                    "friction_force": "N", "friction_torque1": "N m", "friction_torque2": "N m",
                    "friction_tilt": "N m", "friction_power": "W", "T1": "N m", "T2_load": "N m",
-                   **{f"bearing_{c}{g}": u for g in (1, 2) for c, (u, _) in BEARING_COMPONENTS.items()}}
+                   **{f"bearing_{c}{g}": u for g in (1, 2) for c, (u, _) in BEARING_COMPONENTS.items()},
+                   **{f"bearing_{c}{g}": u for g in (1, 2) for c, (u, _) in BEARING_REACTIONS.items()}}
 
 
 @dataclass(frozen=True)
@@ -193,6 +204,15 @@ def simulate_3d(table: d3.MeshTable3D, params: d3.Parameters3D = d3.Parameters3D
                             ("M_x", glob, 3), ("M_y", glob, 4)):
             series[f"bearing_{c}{g}"] = arr[:, gi, col].copy()
         series[f"bearing_F_res{g}"] = np.hypot(frame[:, gi, 0], frame[:, gi, 1])
+    react = d3.bearing_reactions(model, glob)                     # (N, gear, bearing, x/y)
+    react_frame = d3.reactions_to_gear_frame(model, react)        # (N, gear, bearing, t/r)
+    for gi in (0, 1):
+        for bi, b in enumerate("AB"):
+            g = gi + 1
+            for c, arr, col in (("F_t", react_frame, 0), ("F_r", react_frame, 1), ("F_x", react, 0),
+                                ("F_y", react, 1)):
+                series[f"bearing_{c}{b}{g}"] = arr[:, gi, bi, col].copy()
+            series[f"bearing_F_res{b}{g}"] = np.hypot(react_frame[:, gi, bi, 0], react_frame[:, gi, bi, 1])
     return Simulation3DResult(series=series, model=model, settle=settle, mesh_frequency=1.0 / t_mesh, load=load,
                               wall_time=wall, table_hash=table_digest(table),
                               extra={"omega1": omega1, "dt_out": dt_out, "duration": duration, "internal_step": h,
@@ -238,6 +258,12 @@ def static_bearing_loads(model: d3.Model3D, T1: float, omega1: float) -> np.ndar
     return d3.to_gear_frame(model, np.mean(loads, axis=0))
 
 
+def reaction_references(model: d3.Model3D, frame_loads) -> np.ndarray:
+    """Per-bearing (F_t, F_r) [N] (2 gears, 2 bearings, 2) of gear-frame bearing loads
+    (2, 5) (static or textbook) by the lever rule of :func:`gearmodel.dynamics3d.bearing_reactions`."""
+    return d3.reactions_to_gear_frame(model, d3.bearing_reactions(model, d3.from_gear_frame(model, frame_loads)))
+
+
 def textbook_bearing_loads(model: d3.Model3D, T1: float) -> np.ndarray:
     """Bearing loads (2, 5) in the gear frame of the frictionless textbook helical mesh at
     the working pitch circle (:func:`gearmodel.dynamics3d.helical_force_components`): the
@@ -271,6 +297,7 @@ def summary_3d(res: Simulation3DResult) -> dict:
     T1 = float(np.mean(s["T1"][m]))
     static = static_bearing_loads(model, T1, float(np.mean(s["theta1_dot"][m])))
     book = textbook_bearing_loads(model, T1)
+    react_static, react_book = reaction_references(model, static), reaction_references(model, book)
     loads = {}
     for gi, g in ((0, 1), (1, 2)):
         for col, c in enumerate(BEARING_COMPONENTS):
@@ -285,12 +312,28 @@ def summary_3d(res: Simulation3DResult) -> dict:
                 e["relative_deviation_from_static_model"] = float(abs(e["mean"] - static[gi, col]) / scale)
                 e["relative_deviation_from_textbook"] = float(abs(e["mean"] - book[gi, col]) / scale)
             loads[f"{c}{g}"] = e
+        scale = np.abs(static[gi, :3]).max()
+        for c, (unit, what) in BEARING_REACTIONS.items():
+            v = s[f"bearing_{c}{g}"][m]
+            e = {**_stats(v, dt, proj), "peak": float(np.max(np.abs(v))), "unit": unit,
+                 "description": f"{GEAR_NAMES[g]}: {what}"}
+            col = {"F_t": 0, "F_r": 1}.get(c[:-1])
+            if col is not None:   # the lever rule of the static references
+                bi = "AB".index(c[-1])
+                e["static_model"] = float(react_static[gi, bi, col])
+                e["static_textbook"] = float(react_book[gi, bi, col])
+                e["relative_deviation_from_static_model"] = float(abs(e["mean"] - e["static_model"]) / scale)
+                e["relative_deviation_from_textbook"] = float(abs(e["mean"] - e["static_textbook"]) / scale)
+            loads[f"{c}{g}"] = e
     out["bearing_loads"] = loads
     out["bearing_loads_reference"] = (
         "static_model: the model's static bearing loads averaged over the mesh phases (friction and the load "
         "centre included); static_textbook: frictionless helical force components at the working pitch circle "
         "(F_t = T1/r_w1, F_r = F_t tan alpha_wt, F_a = F_t tan beta_w, M_t = F_a r_w); relative deviations "
-        "are of the mean, relative to the largest static force (moment) of that gear")
+        "are of the mean, relative to the largest static force (moment) of that gear. <component>A<gear>, "
+        "<component>B<gear>: the radial loads on each of the gear's two bearings (A at z = -L/2 - e, B at "
+        "z = L/2 - e from the gear centre; L the bearing span, e the bearing offset), from the gear's bearing "
+        "force and moment by the lever rule; their static references are the lever rule of the references above")
     out["paper_findings"] = _findings(s, m, model, proj)
     out["natural_frequencies_Hz"] = [float(v) for v in d3.natural_frequencies(model)]
     out["parameters"] = {**model.params.to_dict(), "k0_mean_mesh_stiffness": model.k0,
@@ -392,8 +435,10 @@ def findings_markdown(summ: dict) -> str:
         f"y > z holds ({'yes' if g1['y_larger_than_z'] else 'no'}: y/z = {g1['y_over_z_rms']:.3f}).", "",
         "**y–z coupling.** " + (
             f"The y–z orbit is a line (correlation {g1['correlation_y_z']:+.6f}): y and z respond to the one "
-            "mesh force along the tooth normal through bearings of equal stiffness, z = tan βb · y; "
-            "different radial and axial bearing stiffness (--k-bearing-z) opens it." if g1["y_z_orbit_degenerate"]
+            "mesh force along the tooth normal through bearings of equal stiffness at the gear centre, "
+            "z = tan βb · y; a gear off the mid-span of its bearings (--bearing-offset1/2: the tilting moments then "
+            "act on y) or different radial and axial bearing stiffness (--k-bearing-z) opens it."
+            if g1["y_z_orbit_degenerate"]
             else f"The y–z orbit is open (correlation {g1['correlation_y_z']:+.4f})."),
         "The transverse (x–y) orbit is " + ("a line" if g1["transverse_orbit_degenerate"] else "a loop") +
         f" (correlation {g1['correlation_x_y']:+.4f}).", "",
@@ -413,6 +458,7 @@ def findings_markdown(summ: dict) -> str:
 MODELS = ("paper-6dof", "3d")
 #: Options of ``simulate`` that only the 3-D model has, with their Parameters3D field.
 OPTIONS_3D = {"k_bearing_x": "--k-bearing-x", "k_bearing_z": "--k-bearing-z", "bearing_span": "--bearing-span",
+              "bearing_offset1": "--bearing-offset1", "bearing_offset2": "--bearing-offset2",
               "lock_tilt": "--lock-tilt"}
 
 
@@ -436,6 +482,13 @@ def add_model_option(parser):
                         default=None, help="3d only: distance between the two bearings of each shaft [m] "
                                            f"(default {p3.bearing_span:g}); sets the tilting stiffness "
                                            "k_bearing (span/2)^2")
+    for g, body in ((1, "pinion"), (2, "gear")):
+        parser.add_argument(f"--bearing-offset{g}", type=number(f"bearing-offset{g}", -10.0, 10.0, unit="m",
+                                                                lo_open=False),
+                            default=None, help=f"3d only: axial position of the {body}'s centre relative to the "
+                                               "mid-span of its two bearings [m] (default 0: midway), within "
+                                               "+-bearing-span (beyond +-span/2: overhung); couples its "
+                                               "translations with its tilts")
     parser.add_argument("--lock-tilt", action="store_true", default=None,
                         help="3d only: hold the tilts at zero (their moments reported as bearing moments)")
     six_dof = parser.get_default("func")

@@ -56,7 +56,8 @@ def mesh_amplitude(sig, per_cycle):
 # ----------------------------------------------------------------------------- parameters
 @pytest.mark.parametrize("name,value", [("m1", 0.0), ("Jd1", -1.0), ("k_bearing_x", 0.0), ("c_bearing_z", -1.0),
                                         ("k_tilt", float("nan")), ("bearing_span", 0.0), ("mu", 0.6),
-                                        ("lock_tilt", 1), ("omega1", 0.0)])
+                                        ("lock_tilt", 1), ("omega1", 0.0), ("bearing_offset1", 0.1201),
+                                        ("bearing_offset2", float("inf"))])
 def test_bad_parameters_raise_naming_the_parameter(name, value):
     with pytest.raises(ValueError, match=name):
         d3.Parameters3D(**{name: value})
@@ -67,6 +68,43 @@ def test_tilt_defaults_are_two_bearings_at_half_the_span():
     p = d3.Parameters3D(bearing_span=0.2)
     assert p.bearing_stiffness()[3] == pytest.approx(2 * (5e8 / 2) * 0.1 ** 2, rel=1e-15)
     assert p.bearing_damping()[4] == pytest.approx(2 * (1.53e4 / 2) * 0.1 ** 2, rel=1e-15)
+
+
+def _two_bearing_matrix(kx, ky, kz, span, e):
+    """Stiffness (6 x 6) about the body centre of two bearings, each with half of kx, ky
+    along x, y at z_A = -L/2 - e, z_B = L/2 - e, and the axial kz: from the displacement of
+    the bearing point, u + psi x (z_j e_z) (small rotations), summed as V = sum k/2 |d|^2."""
+    k = np.zeros((6, 6))
+    k[2, 2] = kz
+    for zj in (-span / 2 - e, span / 2 - e):
+        t = np.zeros((2, 6))           # (d_x, d_y) of the bearing point per DOF
+        for i in range(6):
+            q = np.zeros(6)
+            q[i] = 1.0
+            d = q[0:3] + np.cross(np.array([q[3], q[4], q[5]]), np.array([0.0, 0.0, zj]))
+            t[:, i] = d[0:2]
+        k += t.T @ np.diag([kx / 2, ky / 2]) @ t
+    return k
+
+
+@pytest.mark.parametrize("e", [0.0, 0.03, -0.09, 0.12])
+def test_bearing_matrices_are_two_bearings_off_the_body_centre(e):
+    # k_x = k_y (the default tilting stiffness k_bearing (L/2)^2 takes k_y for both tilts)
+    p = d3.Parameters3D(bearing_offset1=e, bearing_offset2=-0.5 * e, k_bearing_z=3e8)
+    kb, cb = p.bearing_matrices()
+    np.testing.assert_allclose(kb[:6, :6], _two_bearing_matrix(5e8, 5e8, 3e8, 0.12, e), rtol=1e-14, atol=1e-6)
+    np.testing.assert_allclose(kb[6:, 6:], _two_bearing_matrix(5e8, 5e8, 3e8, 0.12, -0.5 * e), rtol=1e-14, atol=1e-6)
+    np.testing.assert_allclose(cb[:6, :6], _two_bearing_matrix(1.53e4, 1.53e4, 1.53e4, 0.12, e), rtol=1e-14,
+                               atol=1e-12)
+    assert np.all(kb[:6, 6:] == 0.0)
+    if e == 0.0:   # at mid-span: today's diagonal, bit for bit
+        assert np.array_equal(kb, np.diag(np.tile(p.bearing_stiffness(), 2)))
+    # an explicit k_tilt is the pair's tilting stiffness about its mid-span: the body-centre
+    # matrix is its rigid transfer by e, positive definite for any e (smallest tilting
+    # eigenvalue of the 2 x 2 block at least k_tilt k/(k + k_tilt + k e^2))
+    soft = d3.Parameters3D(k_tilt=1e3, bearing_offset1=e).bearing_matrices()[0]
+    assert np.linalg.eigvalsh(soft[:5, :5]).min() > 0.0
+    assert soft[4, 4] - soft[0, 4] ** 2 / soft[0, 0] == pytest.approx(1e3, rel=1e-6)
 
 
 # ----------------------------------------------------------------------------- the table
@@ -142,6 +180,34 @@ def test_static_bearing_loads_equal_the_textbook_helical_force_components(lock):
     np.testing.assert_allclose(loads[1, :3], gear[:3], rtol=1e-13, atol=1e-12 * scale)
     np.testing.assert_allclose(loads[0, 3:], pinion[3:], rtol=1e-13, atol=1e-12 * tb["M_a1"])
     np.testing.assert_allclose(loads[1, 3:], gear[3:], rtol=1e-13, atol=1e-12 * tb["M_a2"])
+
+
+@pytest.mark.parametrize("lock", [False, True])
+def test_static_bearing_reactions_equal_the_lever_rule_of_the_textbook_forces(lock):
+    """Pinion L/4 towards bearing B, gear overhung 0.09 m (beyond its bearing A, span
+    0.12 m): the static reactions of each bearing equal the textbook lever rule of a shaft
+    on two bearings with the helical force components at the pitch point (the axial force's
+    moment F_a r_w from its arm r_w), all computed here from the geometry."""
+    e1, e2 = 0.03, -0.09
+    m = d3.prepare(synthetic_table(), d3.Parameters3D(mu=0.0, lock_tilt=lock, bearing_offset1=e1,
+                                                      bearing_offset2=e2))
+    react = d3.reactions_to_gear_frame(m, d3.bearing_reactions(m, d3.bearing_loads(m, d3.static_equilibrium(m))))
+    a = GEAR.working_pressure_angle
+    rw1, rw2 = GEAR.base_radius1 / math.cos(a), GEAR.base_radius2 / math.cos(a)
+    ft = 1000.0 / rw1
+    fr, fa = ft * math.tan(a), ft * math.tan(GEAR.base_helix_angle) / math.cos(a)
+    e_t, e_r, e_z = np.array([-math.sin(a), math.cos(a), 0.0]), np.array([math.cos(a), math.sin(a), 0.0]), np.eye(3)[2]
+    span = 0.12
+    # the mesh force on each gear at its pitch point (pinion pushed away from the gear)
+    for gi, (force, point, e) in enumerate(((-(ft * e_t + fr * e_r + fa * e_z), rw1 * e_r, e1),
+                                            (ft * e_t + fr * e_r + fa * e_z, -rw2 * e_r, e2))):
+        z_a = -span / 2 - e                                   # bearing A, from the gear centre
+        m_a = np.cross(point - z_a * e_z, force)               # moment about bearing A
+        r_b = -np.cross(e_z, m_a) / span                       # moments about A: L e_z x R_B = (M_A)_transverse
+        r_a = force - fa * np.sign(force[2]) * e_z - r_b       # the rest of the transverse force
+        for bi, r in enumerate((r_a, r_b)):
+            np.testing.assert_allclose(react[gi, bi], [r @ e_t, r @ e_r], rtol=0, atol=1e-12 * ft)
+    assert abs(react[0, 1, 0]) > 2.9 * abs(react[0, 0, 0])     # the pinion's near bearing takes 3/4 of F_t
 
 
 def test_static_bearing_loads_with_the_load_centre_and_friction(small_table):
@@ -310,3 +376,57 @@ def test_paper_case_orbits_and_bearing_load_means(paper_table):
     xz = d3.simulate(mz, d3.static_equilibrium(mz), dt, 40 * 32, 1000.0, d3.mean_load_torque(mz, 1000.0),
                      omega_ref=p.omega1)[-20 * 32:]
     assert d3.steady_summary(mz, xz)["corr_yz1"] < 0.99
+
+
+# ----------------------------------------------------------------------------- a gear off its bearings' mid-span
+def test_energy_balance_with_the_gears_off_mid_span(small_table):
+    # the coupled bearing matrices: 1/2 q^T K_b q stored, qdot^T C_b qdot dissipated
+    p = d3.Parameters3D(mu=0.05, bearing_offset1=0.03, bearing_offset2=-0.09)
+    m = d3.prepare(small_table, p)
+    assert m.coupled
+    T2 = d3.mean_load_torque(m, 1000.0)
+    x0 = d3.static_equilibrium(m)
+    # a static equilibrium of every bearing DOF: the net generalised force is round-off of the mesh force
+    net = d3.rhs(m, x0, 1000.0, T2, p.omega1)[d3.N_DOF:2 * d3.N_DOF] * m.mass
+    assert np.abs(net[list(d3.BEARING_DOFS)]).max() < 1e-12 * np.abs(d3.generalised_forces(m, x0)["Q_mesh"]).max()
+    x0[d3.N_DOF:2 * d3.N_DOF] += KICK
+    n, h = d3.internal_step(m, m.pitch / p.omega1 / 8)
+    xs = d3.simulate(m, x0, h, 8 * n * 6 + 1, 1000.0, T2, omega_ref=p.omega1)
+    eb = d3.energy_balance(m, np.arange(xs.shape[0]) * h, xs, 1000.0, d3.load_torque(m, xs, T2, p.omega1))
+    assert eb["relative_residual"] < 1e-4   # the bound of the mid-span test
+
+
+def test_stepper_matches_the_dop853_reference_off_mid_span(small_table):
+    # the stepper's linear part (K_b in A) against rhs (K_b q applied directly)
+    p = d3.Parameters3D(mu=0.05, bearing_offset1=0.03, bearing_offset2=-0.09)
+    m = d3.prepare(small_table, p)
+    T2 = d3.mean_load_torque(m, 1000.0)
+    dt = m.pitch / p.omega1 / 32
+    x = d3.simulate(m, d3.static_equilibrium(m), dt, 5 * 32, 1000.0, T2, omega_ref=p.omega1)[-1]
+    xs = d3.simulate(m, x, dt, 5 * 32, 1000.0, T2, omega_ref=p.omega1)
+    ref = d3.reference_solution(m, x, np.arange(xs.shape[0]) * dt, 1000.0, T2, omega_ref=p.omega1)
+    for name, i in (("y1", 1), ("psi_x1", 3), ("x2", 6)):
+        # the 6-DOF stepper's requirement: 0.5 % of the fluctuation RMS
+        assert np.sqrt(np.mean((xs[:, i] - ref[:, i]) ** 2)) < 0.005 * np.std(ref[:, i]), name
+
+
+def test_gear_off_mid_span_opens_the_y_z_orbit(paper_table):
+    """The y-z orbit of the paper case (mu = 0.05, the paper's equal bearings 5e8 N/m in x, y
+    and z) is a line when each gear sits midway between its bearings: y and z then respond
+    only to the one mesh force F n, through identical operators (the tilts do not feed back
+    into translations), so z = tan(beta_b) y and the correlation is 1 to round-off. A gear
+    off the mid-span (here the pinion at L/4 towards one bearing) couples y with the tilt
+    psi_x, which the moving load centre's moment F a(phase) drives with its own time
+    history, and x with psi_y (the axial force's moment): y no longer follows F alone and
+    the orbit opens (measured correlation 0.68). The gear, still midway, keeps its line."""
+    corr = {}
+    for e1 in (0.0, 0.03):
+        p = d3.Parameters3D(mu=0.05, bearing_offset1=e1)
+        m = d3.prepare(paper_table, p)
+        dt = m.pitch / p.omega1 / 32
+        xs = d3.simulate(m, d3.static_equilibrium(m), dt, 30 * 32, 1000.0, d3.mean_load_torque(m, 1000.0),
+                         omega_ref=p.omega1)[-10 * 32:]
+        corr[e1] = d3.steady_summary(m, xs)
+    assert abs(corr[0.0]["corr_yz1"] - 1.0) < 1e-9 and abs(corr[0.0]["corr_yz2"] - 1.0) < 1e-9
+    assert abs(corr[0.03]["corr_yz1"]) < 0.99
+    assert abs(corr[0.03]["corr_yz2"] - 1.0) < 1e-9

@@ -27,13 +27,17 @@ from fmpy.validation import validate_fmu
 from gearmodel import dynamics3d as d3
 from gearmodel.dynamics3d.fmu_build import build_native_3d, build_pythonfmu_3d
 from gearmodel.dynamics3d.table_file import load_table_3d
-from gearmodel.fmu_contract_3d import GEAR_PAIR_3D_PARAMETERS, GEAR_PAIR_3D_STATE_OUTPUTS, HELICAL_GEAR_PAIR_3D
+from gearmodel.fmu_contract_3d import (BEARING_SPAN, GEAR_PAIR_3D_BEARING_OUTPUTS, GEAR_PAIR_3D_PARAMETERS,
+                                       GEAR_PAIR_3D_STATE_OUTPUTS, HELICAL_GEAR_PAIR_3D)
 from gearmodel.fmu_native import find_compiler
 from gearmodel.load_sharing import MeshOptions
 
 ROUND_OFF = 1e-9
 SMALL = {"n_phase": 64, "n_slices": 16}      # a small table: the tests compare models, not tables
 STATES = tuple(GEAR_PAIR_3D_STATE_OUTPUTS)
+BEARING_OUTPUTS = tuple(GEAR_PAIR_3D_BEARING_OUTPUTS)
+#: The pinion L/4 towards one bearing, the gear overhung beyond the other (span 0.12 m).
+OFFSETS = {"bearing_offset1": 0.03, "bearing_offset2": -0.09}
 
 
 class Fmu:
@@ -99,10 +103,12 @@ def python3d(tmp_path_factory, cache3d):
     return build_pythonfmu_3d({"table": SMALL}, tmp_path_factory.mktemp("python3d"), cache3d)
 
 
-def library_states(fmu: Fmu, n: int, h: float = 1e-3) -> np.ndarray:
-    """The library's trajectory for the FMU's start values (the documented mapping)."""
+def library_states(fmu: Fmu, n: int, h: float = 1e-3, bearing_outputs: bool = False, **overrides) -> np.ndarray:
+    """The library's trajectory for the FMU's start values (the documented mapping), with
+    the parameters ``overrides`` set at initialization; with ``bearing_outputs`` also the
+    bearing loads of :data:`BEARING_OUTPUTS` (gearmodel.dynamics3d.bearing_loads)."""
     info = fmu.info()
-    p = info["parameters"]
+    p = {**info["parameters"], **overrides}
     kw = {k: p[k] for k in GEAR_PAIR_3D_PARAMETERS}
     kw["lock_tilt"], kw["omega1"] = p["lock_tilt"] == 1.0, p["omega1_start"]
     model = d3.prepare(load_table_3d(f"{fmu.dir}/resources/mesh_table_3d.npz"), d3.Parameters3D(**kw))
@@ -111,7 +117,12 @@ def library_states(fmu: Fmu, n: int, h: float = 1e-3) -> np.ndarray:
     for _ in range(n):
         x = d3.advance(model, x, h, info["inputs"]["T1"], info["inputs"]["T2"], max_step=p["max_internal_step"])
         rows.append(x)
-    return np.array(rows)[:, [GEAR_PAIR_3D_STATE_OUTPUTS[k] for k in STATES]]
+    xs = np.array(rows)
+    out = xs[:, [GEAR_PAIR_3D_STATE_OUTPUTS[k] for k in STATES]]
+    if not bearing_outputs:
+        return out
+    loads = d3.bearing_loads(model, xs)
+    return np.hstack([out, np.array([[row[g, c] for g, c in GEAR_PAIR_3D_BEARING_OUTPUTS.values()] for row in loads])])
 
 
 def _variables(path):
@@ -149,6 +160,34 @@ def test_native_equals_the_library_stepper_to_round_off_and_pythonfmu_bit_for_bi
     err = np.abs(a - ref).max(axis=0) / np.abs(ref).max(axis=0)
     assert np.all(err <= ROUND_OFF), dict(zip(STATES, err))
     assert np.ptp(ref[:, STATES.index("x1")]) > 0      # the off-line-of-action motion is excited (mu > 0)
+
+
+def test_gears_off_mid_span_native_equals_the_library_and_pythonfmu_bit_for_bit(native3d, python3d):
+    """The bearing offsets set at initialization (the coupled two-bearing matrices in the
+    static equilibrium, the step matrices and the bearing outputs): the window and bounds of
+    the test above, for the states and the bearing forces and moments."""
+    names = STATES + BEARING_OUTPUTS
+    c, p = Fmu(native3d, "c_off"), Fmu(python3d, "py_off")
+    c.init(**OFFSETS), p.init(**OFFSETS)
+    a, b = c.run(20, names=names), p.run(20, names=names)
+    ref = library_states(c, 20, bearing_outputs=True, **OFFSETS)
+    mid = library_states(c, 20, bearing_outputs=True)
+    c.free(), p.free()
+    np.testing.assert_array_equal(b, ref)
+    np.testing.assert_array_equal(a[0], ref[0])        # the static equilibrium: the same operations
+    err = np.abs(a - ref).max(axis=0) / np.abs(ref).max(axis=0)
+    assert np.all(err <= ROUND_OFF), dict(zip(names, err))
+    # the offsets matter: the pinion's y motion differs from the mid-span run by far more than round-off
+    i = names.index("y1")
+    assert np.abs(ref[:, i] - mid[:, i]).max() > 1e-3 * np.abs(mid[:, i]).max()
+
+
+def test_bearing_offsets_are_appended_with_the_library_span_as_range():
+    names = [v.name for v in HELICAL_GEAR_PAIR_3D.variables]
+    assert names[-2:] == ["bearing_offset1", "bearing_offset2"]       # earlier value references unchanged
+    assert BEARING_SPAN == d3.parameters.DEFAULT_BEARING_SPAN
+    v = {x.name: x for x in HELICAL_GEAR_PAIR_3D.variables}["bearing_offset2"]
+    assert v.problem(BEARING_SPAN) is None and v.problem(-BEARING_SPAN) is None and v.problem(1.01 * BEARING_SPAN)
 
 
 def test_zero_mu_and_locked_tilts_agree_with_the_6dof_fmu(tmp_path, cache3d):
@@ -201,7 +240,7 @@ def test_bad_input_discards_with_the_state_unchanged_and_rollback_continues(back
 
 
 @pytest.mark.parametrize("backend", ["native", "pythonfmu"])
-@pytest.mark.parametrize("name,value", [("mu", 0.31), ("lock_tilt", 0.5), ("k_tilt", 1.0)])
+@pytest.mark.parametrize("name,value", [("mu", 0.31), ("lock_tilt", 0.5), ("k_tilt", 1.0), ("bearing_offset1", 0.2)])
 def test_invalid_parameter_fails_initialization_naming_it(backend, name, value, native3d, python3d):
     f = Fmu(native3d if backend == "native" else python3d, "badpar")
     f.fmu.setupExperiment(startTime=0.0)

@@ -147,6 +147,47 @@ def test_axial_bearing_stiffness_opens_the_y_z_orbit(tmp_path):
     assert f["correlation_y_z"] < 0.99 and not f["y_z_orbit_degenerate"]
 
 
+def test_bearing_offsets_open_the_y_z_orbit_and_give_each_bearings_load(tmp_path):
+    """The paper case (mu = 0.05, equal bearings) with the pinion L/4 towards its bearing B
+    and the gear overhung 0.09 m beyond its bearing A (span 0.12 m): the y-z orbits open
+    (the mesh's tilting moments act on y through the coupled bearings; docs/theory-3d.md
+    section 6), and the summary gives the radial loads of each bearing: their means add up
+    to the gear's, equal the lever rule of the model's statics, and the textbook references
+    are the lever rule of the helical force components, computed here from the geometry."""
+    s, out = run(tmp_path, "--bearing-offset1", "0.03", "--bearing-offset2", "-0.09", "--no-plots")
+    assert s["parameters"]["bearing_offset1"] == 0.03 and s["parameters"]["bearing_offset2"] == -0.09
+    for g in ("gear1", "gear2"):
+        f = s["paper_findings"][g]
+        assert abs(f["correlation_y_z"]) < 0.99 and not f["y_z_orbit_degenerate"]
+    b = s["bearing_loads"]
+    assert set(BEARINGS) <= set(b)                       # the earlier keys stay
+    a = GEAR.working_pressure_angle
+    rw = {1: GEAR.base_radius1 / math.cos(a), 2: GEAR.base_radius2 / math.cos(a)}
+    ft = T1 / rw[1]
+    fr, fa = ft * math.tan(a), ft * math.tan(GEAR.base_helix_angle) / math.cos(a)
+    for g, e, sign in ((1, 0.03, -1.0), (2, -0.09, 1.0)):
+        for c in ("F_t", "F_r"):
+            # the bearings' loads add up to the gear's (the lever rule is linear: means too)
+            assert b[f"{c}A{g}"]["mean"] + b[f"{c}B{g}"]["mean"] == pytest.approx(b[f"{c}{g}"]["mean"], rel=1e-9)
+            for k in "AB":
+                # the dynamic means equal the statics averaged over the mesh phases (the 0.1 % of
+                # the gear's bearing loads above; relative to the gear's largest static force)
+                assert b[f"{c}{k}{g}"]["relative_deviation_from_static_model"] < 1e-3
+        # textbook lever rule, moments about the other bearing: bearing A at -L/2 - e, B at
+        # L/2 - e; the pinion's bearings carry -F_t, -F_r and the moment +F_a r_w1 about the
+        # tangential axis (the gear's the opposite forces, +F_a r_w2), which loads B radially
+        # by +M/L and A by -M/L (right-handed (radial, tangential, axial) axes)
+        za, zb = -0.06 - e, 0.06 - e
+        m_t = fa * rw[g]
+        expected = {"F_tA": sign * ft * zb / 0.12, "F_tB": -sign * ft * za / 0.12,
+                    "F_rA": (sign * fr * zb - m_t) / 0.12, "F_rB": (-sign * fr * za + m_t) / 0.12}
+        for k, v in expected.items():
+            assert b[f"{k}{g}"]["static_textbook"] == pytest.approx(v, rel=1e-12, abs=1e-9 * ft), (k, g)
+    assert b["F_resB1"]["mean"] > b["F_resA1"]["mean"]    # the pinion's near bearing carries more
+    with np.load(out / "timeseries.npz") as z:
+        assert {"bearing_F_tA1", "bearing_F_rB2", "bearing_F_resA2", "bearing_F_xB1", "bearing_F_yA1"} <= set(z.files)
+
+
 def test_table_option_rebuilds_the_3d_table_from_the_recorded_gear(tmp_path):
     from gearmodel.load_sharing import MeshOptions
     from gearmodel.simulation3d import table_digest
@@ -163,6 +204,9 @@ def test_table_option_rebuilds_the_3d_table_from_the_recorded_gear(tmp_path):
     (["--model", "3d", "--bearing-span", "nan"], "bearing-span"),
     (["--k-bearing-x", "1e8"], "--model 3d"),
     (["--lock-tilt"], "--model 3d"),
+    (["--bearing-offset1", "0.01"], "--model 3d"),
+    (["--model", "3d", "--bearing-offset2", "0.13"], "bearing_offset2=0.13 m is outside the allowed range"),
+    (["--model", "3d", "--bearing-offset1", "x"], "bearing-offset1"),
     (["--model", "3d", "--backlash", "1e-4"], "--backlash needs --model paper-6dof"),  # was silently ignored
 ])
 def test_bad_model_options_exit_2_with_one_line(tmp_path, capsys, argv, needle):

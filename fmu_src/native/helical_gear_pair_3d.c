@@ -6,7 +6,9 @@
  * operations. Each gear body has x (normal to the plane of action, the friction
  * direction), y (along the transverse line of action), z (axial), the tilts psi_x, psi_y
  * and the spin theta, on bearings with stiffness and damping per direction and in
- * tilting (or the tilts locked). The mesh is one spring-damper along the tooth normal at
+ * tilting (or the tilts locked; for a gear off the mid-span of its two bearings the bearing
+ * matrices couple x with psi_y and y with psi_x, Parameters3D.bearing_matrices). The mesh is
+ * one spring-damper along the tooth normal at
  * the load centre of the contact lines; with g(a) the structure vector for the lever
  * a = rho_c sin(beta_b) - z_c cos(beta_b) of the load centre (rho_c, z_c from the table),
  * delta0 = g(a0) . q and dpsi = psi_x1 - psi_x2:
@@ -94,6 +96,8 @@ struct Model {
     int lock_tilt;
     double cb, sb, pitch, ip, k0, a0, f_max, h_max, ph0;
     double mass[NDOF], minv[NDOF], k_b[NDOF], c_b[NDOF], g0[NDOF], free_dof[NDOF];
+    double k_bo[NDOF * NDOF], c_bo[NDOF * NDOF];   /* off-diagonal bearing coupling (row-major) */
+    int coupled;                                   /* a body sits off its bearings' mid-span */
     double *row[N_GRID + 1];   /* rows at mu (k, rho, z, fn, fl1, fl2, fz), then the lever */
     double *seg;
     Step3D cache[N_CACHE];
@@ -318,6 +322,26 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
         m->k_b[i] = m->k_b[6 + i] = kb[i];
         m->c_b[i] = m->c_b[6 + i] = cbv[i];
     }
+    /* Parameters3D.bearing_matrices: the mid-span values moved to the body centre by its
+     * offset e (K[x,psi_y] = -k_x e, K[y,psi_x] = k_y e, the tilts + k e^2) */
+    memset(m->k_bo, 0, sizeof m->k_bo);
+    memset(m->c_bo, 0, sizeof m->c_bo);
+    m->coupled = 0;
+    for (i = 0; i < 2; i++) {
+        double e = values[i == 0 ? VR_BEARING_OFFSET1 : VR_BEARING_OFFSET2];
+        int o = 6 * i;
+        m->k_b[o + PX1] = kb[3] + kb[1] * e * e;
+        m->k_b[o + PY1] = kb[4] + kb[0] * e * e;
+        m->c_b[o + PX1] = cbv[3] + cbv[1] * e * e;
+        m->c_b[o + PY1] = cbv[4] + cbv[0] * e * e;
+        if (e != 0.0) {
+            m->k_bo[(o + X1) * NDOF + o + PY1] = m->k_bo[(o + PY1) * NDOF + o + X1] = -kb[0] * e;
+            m->k_bo[(o + Y1) * NDOF + o + PX1] = m->k_bo[(o + PX1) * NDOF + o + Y1] = kb[1] * e;
+            m->c_bo[(o + X1) * NDOF + o + PY1] = m->c_bo[(o + PY1) * NDOF + o + X1] = -cbv[0] * e;
+            m->c_bo[(o + Y1) * NDOF + o + PX1] = m->c_bo[(o + PX1) * NDOF + o + Y1] = cbv[1] * e;
+            m->coupled = 1;
+        }
+    }
     m->mass[X1] = m->mass[Y1] = m->mass[Z1] = values[VR_M1];
     m->mass[PX1] = m->mass[PY1] = values[VR_JD1];
     m->mass[TH1] = values[VR_J1];
@@ -335,7 +359,7 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     for (i = 0; i < nf; i++)
         for (j = 0; j < nf; j++) {
             int a = fi[i], b = fi[j];
-            double k = (a == b ? m->k_b[a] : 0.0) + m->k0 * (m->g0[a] * m->g0[b]);
+            double k = (a == b ? m->k_b[a] : m->k_bo[a * NDOF + b]) + m->k0 * (m->g0[a] * m->g0[b]);
             kk[i * nf + j] = k / sqrt(m->mass[a] * m->mass[b]);
         }
     lam = dense_sym_max_eigenvalue(nf, kk);
@@ -358,8 +382,8 @@ static void input_matrices(const Model *m, double *a, double *bb) {
     for (i = 0; i < NDOF; i++) {
         a[i * NX + NDOF + i] = m->free_dof[i];
         for (j = 0; j < NDOF; j++) {
-            double kl = (i == j ? m->k_b[i] : 0.0) + m->k0 * (m->g0[i] * m->g0[j]);
-            double cl = (i == j ? m->c_b[i] : 0.0) + m->c_mesh * (m->g0[i] * m->g0[j]);
+            double kl = (i == j ? m->k_b[i] : m->k_bo[i * NDOF + j]) + m->k0 * (m->g0[i] * m->g0[j]);
+            double cl = (i == j ? m->c_b[i] : m->c_bo[i * NDOF + j]) + m->c_mesh * (m->g0[i] * m->g0[j]);
             a[(o + i) * NX + j] = -kl * m->minv[i];
             a[(o + i) * NX + NDOF + j] = -cl * m->minv[i];
         }
@@ -572,6 +596,18 @@ int model_initial_state(Model *m, const double *values, double *x, char *msg, si
     memset(x, 0, sizeof(double) * NX);
     for (j = 0; j < NDOF; j++)
         if (j != TH1 && j != TH2 && m->free_dof[j] != 0.0) x[j] = applied[j] / m->k_b[j];
+    if (m->coupled) {   /* the 2 x 2 translation-tilt blocks, analysis._solve_pair */
+        static const int pairs[4][2] = {{X1, PY1}, {Y1, PX1}, {X2, PY2}, {Y2, PX2}};
+        int p;
+        for (p = 0; p < 4; p++) {
+            int jt = pairs[p][0], jr = pairs[p][1];
+            double ktt = m->k_b[jt], ktr = m->k_bo[jt * NDOF + jr], krr = m->k_b[jr], psi;
+            if (m->free_dof[jr] == 0.0) continue;
+            psi = (applied[jr] - ktr * (applied[jt] / ktt)) / (krr - ktr * (ktr / ktt));
+            x[jt] = (applied[jt] - ktr * psi) / ktt;
+            x[jr] = psi;
+        }
+    }
     delta = 0.0 + (f + m->c_mesh * 0.0) / k;
     for (j = 0; j < NDOF; j++) dot += g[j] * x[j];
     x[TH2] = (dot - delta) / (m->rb2 * m->cb);
@@ -684,6 +720,15 @@ void model_outputs(const Model *m, const double *values, const double *s, double
     for (j = 0; j < NDOF; j++) power += qf[j] * v[j];
     for (j = 0; j < NDOF; j++) {
         load[j] = m->k_b[j] * s[j] + m->c_b[j] * v[j];
+        if (m->coupled) {   /* + (K_off q + C_off qdot): one non-zero term each, exact in any order */
+            double ks = 0.0, cs = 0.0;
+            int k;
+            for (k = 0; k < NDOF; k++) {
+                ks += m->k_bo[j * NDOF + k] * s[k];
+                cs += m->c_bo[j * NDOF + k] * v[k];
+            }
+            load[j] += ks + cs;
+        }
         if (m->lock_tilt && (j == PX1 || j == PY1 || j == PX2 || j == PY2)) load[j] = -ms.f * g[j] + qf[j];
     }
     out[VR_X1] = s[X1]; out[VR_Y1] = s[Y1]; out[VR_Z1] = s[Z1]; out[VR_PSI_X1] = s[PX1]; out[VR_PSI_Y1] = s[PY1];

@@ -20,6 +20,7 @@ Modules
 * :mod:`.parameters`  state layout, :class:`Parameters3D` (validated), blank inertias
 * :mod:`.table3d`     :class:`MeshTable3D`, :func:`mesh_table_3d` (from the load sharing)
 * :mod:`.model`       :class:`Model3D` / :func:`prepare`, the mesh law, rhs, outputs, bearing loads
+  and the reactions of each body's two bearings
 * :mod:`.integrator`  fixed-step ExpRK3 :func:`advance` / :func:`simulate`, DOP853 :func:`reference_solution`
 * :mod:`.analysis`    statics, textbook helical force components, modal analysis, energy balance
 
@@ -66,8 +67,8 @@ from __future__ import annotations
 from .parameters import (BEARING_DOFS, DOF_PER_GEAR, N_DOF, N_STATE, STATE_NAMES, STATE_UNITS, TILT_DOFS,
                          Parameters3D, blank_inertias, resolve_inertias)
 from .table3d import GRID_ARRAYS, MeshTable3D, mesh_table_3d, slice_sums
-from .model import (Model3D, bearing_loads, generalised_forces, load_torque, mesh_law, outputs, prepare, rhs,
-                    to_gear_frame)
+from .model import (Model3D, bearing_loads, bearing_positions, bearing_reactions, from_gear_frame, generalised_forces,
+                    load_torque, mesh_law, outputs, prepare, reactions_to_gear_frame, rhs, to_gear_frame)
 from .integrator import MAX_SUBSTEPS, advance, internal_step, reference_solution, simulate, step_matrices
 from .analysis import (energy_balance, energy_powers, helical_force_components, linear_matrices,
                        mean_load_torque, modal_damping_ratios, natural_frequencies, quasi_static_load,

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .model import Model3D, generalised_forces, outputs
-from .parameters import BEARING_DOFS, N_DOF, N_STATE, PX1, PX2, TH1, TH2
+from .parameters import BEARING_DOFS, N_DOF, N_STATE, PX1, PX2, PY1, PY2, TH1, TH2, X1, X2, Y1, Y2
 
 
 # ---------------------------------------------------------------------------- statics
@@ -41,6 +41,8 @@ def static_equilibrium(model: Model3D, T1: float | None = None, omega1: float | 
     from :func:`quasi_static_load`; every bearing-supported DOF carries its share of the
     mesh and friction forces and moments, K_b q = -F g + mu' F w (locked tilts stay 0);
     theta2 such that the approach at the load centre is delta = e + (F + c_m e_dot) / k_e.
+    K_b couples a translation with one tilt only (x with psi_y, y with psi_x, for a body off
+    its bearings' mid-span): each such 2 x 2 block is solved by elimination (:func:`_solve_pair`).
     """
     p = model.params
     T1 = p.T1 if T1 is None else float(T1)
@@ -61,6 +63,10 @@ def static_equilibrium(model: Model3D, T1: float | None = None, omega1: float | 
     for j in BEARING_DOFS:
         if model.free[j]:
             q[j] = applied[j] / model.k_b[j]
+    if model.coupled:
+        for jt, jr in PLANE_PAIRS:
+            if model.free[jr]:
+                q[jt], q[jr] = _solve_pair(model.k_b[jt], model.k_bo[jt, jr], model.k_b[jr], applied[jt], applied[jr])
     q[TH1] = theta1
     arg = 2.0 * math.pi * theta1 / model.pitch + p.error_phase
     e = p.error_amplitude * math.sin(arg)
@@ -72,6 +78,18 @@ def static_equilibrium(model: Model3D, T1: float | None = None, omega1: float | 
     x[N_DOF + TH1] = omega1
     x[N_DOF + TH2] = omega1 * model.rb1 / model.rb2
     return x
+
+
+#: The (translation, tilt) pairs K_b couples: x with psi_y, y with psi_x, per gear.
+PLANE_PAIRS = ((X1, PY1), (Y1, PX1), (X2, PY2), (Y2, PX2))
+
+
+def _solve_pair(k_tt: float, k_tr: float, k_rr: float, b_t: float, b_r: float) -> tuple:
+    """(u, psi) of [[k_tt, k_tr], [k_tr, k_rr]] (u, psi) = (b_t, b_r) by eliminating u
+    (k_tt > 0; the block is positive definite, its Schur complement k_rr - k_tr^2/k_tt the
+    mid-span tilting stiffness). The native unit uses the same operations."""
+    psi = (b_r - k_tr * (b_t / k_tt)) / (k_rr - k_tr * (k_tr / k_tt))
+    return (b_t - k_tr * psi) / k_tt, psi
 
 
 def helical_force_components(model: Model3D, T1: float) -> dict:
@@ -99,8 +117,8 @@ def linear_matrices(model: Model3D, k_mesh: float | None = None) -> tuple:
     r = model.rows
     w = model.friction_vector(*(float(np.mean(r[n])) for n in ("fric_n", "fric_l1", "fric_l2", "fric_z")))
     g = model.g0
-    K = np.diag(model.k_b) + k * np.outer(g, g) - p.mu * k * np.outer(w, g)
-    C = np.diag(model.c_b) + p.c_mesh * np.outer(g, g) - p.mu * p.c_mesh * np.outer(w, g)
+    K = np.diag(model.k_b) + model.k_bo + k * np.outer(g, g) - p.mu * k * np.outer(w, g)
+    C = np.diag(model.c_b) + model.c_bo + p.c_mesh * np.outer(g, g) - p.mu * p.c_mesh * np.outer(w, g)
     fi = np.flatnonzero(model.free)
     ix = np.ix_(fi, fi)
     return np.diag(model.mass[fi]), C[ix], K[ix], fi
@@ -183,10 +201,14 @@ def energy_powers(model: Model3D, xs, T1, T2_load) -> dict:
     g_v = np.array([float(np.dot(model.structure_vector(a), vv)) for a, vv in zip(m["lever"], v)])
     ekin = 0.5 * np.sum(model.mass * np.where(model.free, v, 0.0) ** 2, axis=1)
     vb = 0.5 * np.sum(model.k_b * q ** 2, axis=1)
+    pb = np.sum(model.c_b * v ** 2, axis=1)
+    if model.coupled:
+        vb = vb + 0.5 * np.einsum("ni,ij,nj->n", q, model.k_bo, q)
+        pb = pb + np.einsum("ni,ij,nj->n", v, model.c_bo, v)
     vm = 0.5 * m["k_mesh"] * dp ** 2
     return {"E_kin": ekin, "V_bearing": vb, "V_mesh": vm, "E_total": ekin + vb + vm,
             "P_in": np.asarray(T1) * v[:, TH1], "P_out": np.asarray(T2_load) * v[:, TH2],
-            "P_bearing": np.sum(model.c_b * v ** 2, axis=1),
+            "P_bearing": pb,
             "P_mesh_damping": (m["F"] - m["k_mesh"] * dp) * (g_v - m["e_dot"]),
             "P_friction": m["P_fric"],
             "P_param": (0.5 * _slope(model, "k_mesh", ph) * rate * dp ** 2 + m["k_mesh"] * dp * gdot_q

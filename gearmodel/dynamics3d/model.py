@@ -27,8 +27,11 @@ mu' = mu tanh(theta1_dot / omega_f) (direction of sliding, [6]). Equations of mo
 
     M qddot + C_b qdot + K_b q = -F g + mu' F w + T1 e_theta1 - T2,load e_theta2
 
-M = diag(m1, m1, m1, Jd1, Jd1, J1, m2, ..., J2); K_b, C_b diagonal (bearings per direction
-and tilting). With lock_tilt the tilt rows are constrained (qddot = 0 there).
+M = diag(m1, m1, m1, Jd1, Jd1, J1, m2, ..., J2); K_b, C_b the two-bearing matrices about
+each body centre (Parameters3D.bearing_matrices: diagonal per direction and tilting for a
+gear at mid-span, translation-tilt coupling for a gear off it). With lock_tilt the tilt
+rows are constrained (qddot = 0 there). The reactions of the two bearings of a body
+follow from the body's bearing force and moment by the lever rule (:func:`bearing_reactions`).
 
 References
 ----------
@@ -69,6 +72,9 @@ class Model3D(PhaseTableLookups):
     free: np.ndarray          # (12,) bool, True where the DOF may move
     k_b: np.ndarray           # (12,) bearing stiffness diagonal
     c_b: np.ndarray           # (12,) bearing damping diagonal
+    k_bo: np.ndarray          # (12, 12) off-diagonal part of K_b (translation-tilt coupling; 0 at mid-span)
+    c_bo: np.ndarray          # (12, 12) the same of C_b
+    coupled: bool             # True if a body sits off its bearings' mid-span (k_bo, c_bo not 0)
     rb1: float
     rb2: float
     cb: float
@@ -140,22 +146,25 @@ def prepare(table: MeshTable3D, params: Parameters3D = Parameters3D()) -> Model3
     if params.lock_tilt:
         free[list(TILT_DOFS)] = False
     minv = np.where(free, 1.0 / mass, 0.0)
-    k_b = np.tile(params.bearing_stiffness(), 2)
-    c_b = np.tile(params.bearing_damping(), 2)
-    proto = Model3D(params=params, table=table, mass=mass, minv=minv, free=free, k_b=k_b, c_b=c_b, rb1=rb1,
+    k_bm, c_bm = params.bearing_matrices()
+    k_b, c_b = np.diag(k_bm).copy(), np.diag(c_bm).copy()
+    k_bo, c_bo = k_bm - np.diag(k_b), c_bm - np.diag(c_b)
+    coupled = bool(np.any(k_bo != 0.0) or np.any(c_bo != 0.0))
+    bearings = dict(k_b=k_b, c_b=c_b, k_bo=k_bo, c_bo=c_bo, coupled=coupled)
+    proto = Model3D(params=params, table=table, mass=mass, minv=minv, free=free, **bearings, rb1=rb1,
                     rb2=rb2, cb=cb, sb=sb, D=D, alpha_wt=float(sc["working_pressure_angle"]),
                     pitch=table.angular_pitch, n_phase=n, phase=table.phase, rows=rows, k0=k0, a0=a0,
                     g0=np.zeros(N_DOF), k_lin=np.zeros((N_DOF, N_DOF)), c_lin=np.zeros((N_DOF, N_DOF)),
                     k_s=0.0, c_s=0.0, f_max=0.0, h_max=0.0)
     g0 = proto.structure_vector(a0)
-    k_lin = np.diag(k_b) + k0 * np.outer(g0, g0)
-    c_lin = np.diag(c_b) + params.c_mesh * np.outer(g0, g0)
+    k_lin = k_bm + k0 * np.outer(g0, g0)
+    c_lin = c_bm + params.c_mesh * np.outer(g0, g0)
     k_s, c_s = speed_loop_gains(params, j1, j2, rb1, rb2)
     fi = np.flatnonzero(free)
     kk = k_lin[np.ix_(fi, fi)] / np.sqrt(np.outer(mass[fi], mass[fi]))
     f_max = math.sqrt(max(np.linalg.eigvalsh(kk).max(), 0.0)) / (2.0 * math.pi)
     h_max = min(2.0 * table.angular_pitch / params.omega1 / n, 1.0 / (2.0 * math.pi * f_max))
-    for a in (mass, minv, free, k_b, c_b, g0, k_lin, c_lin):
+    for a in (mass, minv, free, k_b, c_b, k_bo, c_bo, g0, k_lin, c_lin):
         a.setflags(write=False)
 
     def ext(v):  # values and forward differences of the periodic row, for O(1) lookups
@@ -163,7 +172,7 @@ def prepare(table: MeshTable3D, params: Parameters3D = Parameters3D()) -> Model3
         return tuple(v.tolist()), tuple(np.diff(np.r_[v, v[0]]).tolist())
 
     lists = tuple(ext(rows[k]) for k in ("k_mesh", "lever", "fric_n", "fric_l1", "fric_l2", "fric_z"))
-    return Model3D(params=params, table=table, mass=mass, minv=minv, free=free, k_b=k_b, c_b=c_b, rb1=rb1,
+    return Model3D(params=params, table=table, mass=mass, minv=minv, free=free, **bearings, rb1=rb1,
                    rb2=rb2, cb=cb, sb=sb, D=D, alpha_wt=proto.alpha_wt, pitch=proto.pitch, n_phase=n,
                    phase=table.phase, rows=rows, k0=k0, a0=a0, g0=g0, k_lin=k_lin, c_lin=c_lin, k_s=k_s, c_s=c_s,
                    f_max=f_max, h_max=h_max, _lists=lists)
@@ -301,6 +310,8 @@ def rhs(model: Model3D, x, T1, T2, omega_ref=None) -> np.ndarray:
     q, v = x[0:N_DOF], x[N_DOF:2 * N_DOF]
     m = generalised_forces(model, x)
     gen = m["Q_mesh"] + m["Q_fric"] - model.k_b * q - model.c_b * v
+    if model.coupled:
+        gen -= model.k_bo @ q + model.c_bo @ v
     gen[TH1] += T1
     gen[TH2] -= float(load_torque(model, x, T2, omega_ref))
     out = np.empty(N_STATE)
@@ -312,12 +323,14 @@ def rhs(model: Model3D, x, T1, T2, omega_ref=None) -> np.ndarray:
 
 def bearing_loads(model: Model3D, x) -> np.ndarray:
     """Loads each body puts on its bearings, (..., 2, 5): per gear (F_x, F_y, F_z [N],
-    M_x, M_y [N m]) = K_b q + C_b qdot; on locked tilts the constraint's moment, i.e. the
-    applied mesh and friction moments (the body does not tilt)."""
+    M_x, M_y [N m] about the body centre) = K_b q + C_b qdot; on locked tilts the
+    constraint's moment, i.e. the applied mesh and friction moments (the body does not tilt)."""
     xs = np.atleast_2d(np.asarray(x, dtype=float))
     out = np.empty((xs.shape[0], 2, 5))
     for n, s in enumerate(xs):
         load = model.k_b * s[0:N_DOF] + model.c_b * s[N_DOF:2 * N_DOF]
+        if model.coupled:
+            load = load + (model.k_bo @ s[0:N_DOF] + model.c_bo @ s[N_DOF:2 * N_DOF])
         if model.params.lock_tilt:
             m = generalised_forces(model, s)
             applied = m["Q_mesh"] + m["Q_fric"]
@@ -325,6 +338,46 @@ def bearing_loads(model: Model3D, x) -> np.ndarray:
                 load[j] = applied[j]
         out[n, 0], out[n, 1] = load[0:5], load[6:11]
     return out.reshape(np.shape(x)[:-1] + (2, 5))
+
+
+def bearing_positions(model: Model3D) -> np.ndarray:
+    """(2, 2): the axial positions z_A = -L/2 - e, z_B = L/2 - e [m] of the two bearings of
+    each gear (rows pinion, gear) relative to its body centre (L = bearing_span, e its
+    bearing_offset)."""
+    half = 0.5 * model.params.bearing_span
+    return np.array([[-half - e, half - e] for e in model.params.bearing_offsets()])
+
+
+def bearing_reactions(model: Model3D, loads) -> np.ndarray:
+    """Radial loads on each bearing from the bearing loads (..., 2, 5) of
+    :func:`bearing_loads`: (..., 2, 2, 2), per gear, per bearing (A at z_A, B at z_B,
+    :func:`bearing_positions`) the force (F_x, F_y) [N] the body puts on it. The lever rule
+    of a shaft on two bearings (statically determinate, whatever the tilting stiffness):
+    the two forces add up to the body's bearing force and their moment about the body
+    centre, sum z_j e_z x F_j = (-sum z_j F_jy, sum z_j F_jx), is its bearing moment::
+
+        F_Bx = (M_y - z_A F_x) / L,  F_Ax = F_x - F_Bx,
+        F_By = (-M_x - z_A F_y) / L, F_Ay = F_y - F_By.
+
+    The axial force is carried by the thrust bearing (not split)."""
+    loads = np.asarray(loads, dtype=float)
+    span = model.params.bearing_span
+    za = bearing_positions(model)[:, 0]
+    fx, fy, mx, my = loads[..., 0], loads[..., 1], loads[..., 3], loads[..., 4]
+    out = np.empty(loads.shape[:-1] + (2, 2))
+    out[..., 1, 0] = (my - za * fx) / span
+    out[..., 1, 1] = (-mx - za * fy) / span
+    out[..., 0, 0] = fx - out[..., 1, 0]
+    out[..., 0, 1] = fy - out[..., 1, 1]
+    return out
+
+
+def reactions_to_gear_frame(model: Model3D, reactions) -> np.ndarray:
+    """Per-bearing forces (..., 2) along (x, y) as (tangential, radial) [N], the axes of
+    :func:`to_gear_frame`."""
+    r = np.asarray(reactions, dtype=float)
+    c, s = math.cos(model.alpha_wt), math.sin(model.alpha_wt)
+    return np.stack([-s * r[..., 0] + c * r[..., 1], c * r[..., 0] + s * r[..., 1]], axis=-1)
 
 
 def to_gear_frame(model: Model3D, loads) -> np.ndarray:
@@ -341,6 +394,21 @@ def to_gear_frame(model: Model3D, loads) -> np.ndarray:
     out[..., 2] = loads[..., 2]
     out[..., 3] = -s * mx + c * my
     out[..., 4] = c * mx + s * my
+    return out
+
+
+def from_gear_frame(model: Model3D, loads) -> np.ndarray:
+    """The inverse of :func:`to_gear_frame` (an orthogonal rotation about z): gear-frame
+    loads (..., 2, 5) back in the model's axes (F_x, F_y, F_z, M_x, M_y)."""
+    loads = np.asarray(loads, dtype=float)
+    c, s = math.cos(model.alpha_wt), math.sin(model.alpha_wt)
+    out = np.empty_like(loads)
+    ft, fr, mt, mr = loads[..., 0], loads[..., 1], loads[..., 3], loads[..., 4]
+    out[..., 0] = -s * ft + c * fr
+    out[..., 1] = c * ft + s * fr
+    out[..., 2] = loads[..., 2]
+    out[..., 3] = -s * mt + c * mr
+    out[..., 4] = c * mt + s * mr
     return out
 
 

@@ -47,6 +47,9 @@ RANGES_3D = {**PARAMETER_RANGES,
              "bearing_span": (0.0, 10.0, True, True, "m", False),
              "k_tilt": (0.0, 1e13, True, True, "N m/rad", True),
              "c_tilt": (0.0, 1e9, False, True, "N m s/rad", True),
+             # the range that does not depend on the span; |e| <= bearing_span is checked after it
+             "bearing_offset1": (-10.0, 10.0, False, False, "m", False),
+             "bearing_offset2": (-10.0, 10.0, False, False, "m", False),
              "T1": (0.0, 1e7, True, True, "N m", False)}
 
 
@@ -74,13 +77,21 @@ class Parameters3D:
         The same off the line of action (x) and axially (z); None: the y values (the
         paper gives one value).
     bearing_span : float
-        Axial distance L between the shaft's two bearings [m], in (0, 10); the gear sits
-        midway. Used only for the tilt defaults below.
+        Axial distance L between the shaft's two bearings [m], in (0, 10). Used for the
+        tilt defaults below, the range of the offsets and the per-bearing reactions.
     k_tilt, c_tilt : float or None
         Tilting stiffness [N m/rad], in (0, 1e13), and damping [N m s/rad], in [0, 1e9),
-        about x and y, the same for both gears; None: two bearings at +-L/2, each with half
-        of k_bearing (c_bearing), k_tilt = k_bearing (L/2)^2, c_tilt = c_bearing (L/2)^2
-        (a rigid body on two springs; the rocking stiffness of Kahraman's model [7]).
+        of the bearing pair about its mid-span point, about x and y, the same for both
+        gears; None: two bearings at +-L/2 from mid-span, each with half of k_bearing
+        (c_bearing), k_tilt = k_bearing (L/2)^2, c_tilt = c_bearing (L/2)^2 (a rigid body
+        on two springs; the rocking stiffness of Kahraman's model [7]).
+    bearing_offset1, bearing_offset2 : float
+        Axial position e [m] of the pinion's (the gear's) body centre relative to the
+        mid-span of its two bearings, along +z, in [-bearing_span, bearing_span] (|e| > L/2:
+        overhung beyond a bearing); 0: the gear midway. The bearings then sit at
+        z_A = -L/2 - e and z_B = L/2 - e from the body centre, and the bearing stiffness
+        about the body centre is the mid-span one transferred by e
+        (:meth:`bearing_matrices`): the translations couple with the tilts.
     lock_tilt : bool
         True: the tilts are constrained to zero (their moments are carried by the
         constraint and reported as bearing moments). With mu = 0 the model then reduces
@@ -106,6 +117,8 @@ class Parameters3D:
     bearing_span: float = DEFAULT_BEARING_SPAN
     k_tilt: float | None = None
     c_tilt: float | None = None
+    bearing_offset1: float = 0.0
+    bearing_offset2: float = 0.0
     lock_tilt: bool = False
     mu: float = 0.05
     error_amplitude: float = 0.0
@@ -120,7 +133,12 @@ class Parameters3D:
     def __post_init__(self) -> None:
         check_fields(self, ("m1", "m2", "J1", "J2", "Jd1", "Jd2", "c_mesh", "k_bearing", "c_bearing",
                             "k_bearing_x", "c_bearing_x", "k_bearing_z", "c_bearing_z", "bearing_span", "k_tilt",
-                            "c_tilt"), RANGES_3D)
+                            "c_tilt", "bearing_offset1", "bearing_offset2"), RANGES_3D)
+        for name in ("bearing_offset1", "bearing_offset2"):
+            e = getattr(self, name)
+            if abs(e) > self.bearing_span:
+                raise ValueError(f"{name}={e!r} m is outside the allowed range [-bearing_span, bearing_span] = "
+                                 f"[{-self.bearing_span!r}, {self.bearing_span!r}] m")
         check_flag("lock_tilt", self.lock_tilt)
         check_flag("contact_loss", self.contact_loss)
         check_fields(self, ("mu", "error_amplitude", "error_phase", "T1", "omega1", "speed_bandwidth",
@@ -128,18 +146,50 @@ class Parameters3D:
 
     # ------------------------------------------------------------ resolved values
     def bearing_stiffness(self) -> np.ndarray:
-        """Diagonal of the bearing stiffness per body, (k_x, k_y, k_z, k_tilt, k_tilt, 0)."""
+        """Diagonal of the bearing stiffness per body about the bearings' mid-span point,
+        (k_x, k_y, k_z, k_tilt, k_tilt, 0)."""
         kx = self.k_bearing if self.k_bearing_x is None else self.k_bearing_x
         kz = self.k_bearing if self.k_bearing_z is None else self.k_bearing_z
         kt = self.k_bearing * (0.5 * self.bearing_span) ** 2 if self.k_tilt is None else self.k_tilt
         return np.array([kx, self.k_bearing, kz, kt, kt, 0.0])
 
     def bearing_damping(self) -> np.ndarray:
-        """Diagonal of the bearing damping per body, (c_x, c_y, c_z, c_tilt, c_tilt, 0)."""
+        """Diagonal of the bearing damping per body about the bearings' mid-span point,
+        (c_x, c_y, c_z, c_tilt, c_tilt, 0)."""
         cx = self.c_bearing if self.c_bearing_x is None else self.c_bearing_x
         cz = self.c_bearing if self.c_bearing_z is None else self.c_bearing_z
         ct = self.c_bearing * (0.5 * self.bearing_span) ** 2 if self.c_tilt is None else self.c_tilt
         return np.array([cx, self.c_bearing, cz, ct, ct, 0.0])
+
+    def bearing_offsets(self) -> tuple:
+        """(e1, e2) [m]: the body centres' axial offsets from their bearings' mid-span."""
+        return self.bearing_offset1, self.bearing_offset2
+
+    def bearing_matrices(self) -> tuple:
+        """(K_b, C_b), each (12, 12): the bearing stiffness and damping about each body
+        centre (docs/theory-3d.md section 2). The mid-span values of :meth:`bearing_stiffness`
+        moved by the offset e of the body: with the mid-span point at -e e_z from the body
+        centre its displacement is (x - e psi_y, y + e psi_x), so per body
+
+            K[x, psi_y] = -k_x e,  K[y, psi_x] = k_y e,
+            K[psi_x, psi_x] = k_tilt + k_y e^2,  K[psi_y, psi_y] = k_tilt + k_x e^2
+
+        (symmetric; z and the spin unchanged), and C_b likewise. With k_tilt = k (L/2)^2
+        this is the sum over two bearings of k/2 at z_A = -L/2 - e, z_B = L/2 - e; e = 0
+        gives the diagonal of :meth:`bearing_stiffness` exactly."""
+        out = []
+        for diag in (self.bearing_stiffness(), self.bearing_damping()):
+            m = np.zeros((N_DOF, N_DOF))
+            for o, e in zip((0, 6), self.bearing_offsets()):
+                d = diag.copy()
+                d[3] = diag[3] + diag[1] * e * e      # psi_x: the y springs' lever
+                d[4] = diag[4] + diag[0] * e * e      # psi_y: the x springs' lever
+                m[o:o + 6, o:o + 6] = np.diag(d)
+                if e != 0.0:   # (no signed zeros where there is no coupling)
+                    m[o + 0, o + 4] = m[o + 4, o + 0] = -diag[0] * e
+                    m[o + 1, o + 3] = m[o + 3, o + 1] = diag[1] * e
+            out.append(m)
+        return out[0], out[1]
 
     def to_dict(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self)}
