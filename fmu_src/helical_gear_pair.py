@@ -33,6 +33,20 @@ initializationMode, stepComplete, stepFailed, terminated, error), as the native 
   (state machine, time, state vector, inputs, parameters) as a JSON-able dict with a
   SHA-256 checksum; a state is restored only if its outputs follow from its state vector.
 
+Shafts (parameters ``k_shaft_in``, ``d_shaft_in``, ``k_shaft_out``, ``d_shaft_out``; all 0: no
+shafts, everything as without them). The far ends ``phi_in``, ``w_in``, ``phi_out``, ``w_out`` are
+inputs known at the time they were set and moving at their speeds: phi_far(t) = phi_in +
+w_in (t - t_set). The age a = t - t_set of the far-end inputs is kept in the library state
+vector's x[12] (:data:`FAR_END_AGE`: the speed regulator's integrator, which this FMU never
+uses, its load being an input), so that the FMU state holds it and nothing new: an
+fmi2SetReal of any far-end input sets a = 0 (and updates ``tau_in``, ``tau_out``: direct
+feedthrough); fmi2DoStep over dt starts the library stepper from the far ends at age a
+(``dynamics.advance(..., far_ends=...)``, exact for their affine motion) and ends with
+a + dt; the outputs ``tau_in``, ``tau_out`` are ``dynamics.shaft_torques`` with the far ends
+at age a (after a step: extrapolated to its end; after a set: the values set). The static
+equilibrium at initialization twists the input shaft by the far end's start values
+(``dynamics.static_equilibrium(..., far_ends=...)``, age 0).
+
 No Python exception ever leaves this class. In pythonfmu 0.7 an exception becomes
 fmi2Fatal *and* its C++ wrapper then releases the slave's class and instance twice
 (``handle_py_exception`` and the destructor both call ``cleanPyObject``), which crashes
@@ -54,9 +68,10 @@ and must be a plain file name inside ``resources/``.
 from __future__ import annotations
 
 from gearmodel import dynamics
-from gearmodel.fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS, GEAR_PAIR_MESH_OUTPUTS, GEAR_PAIR_STATE_OUTPUTS,
-                                    HELICAL_GEAR_PAIR)
+from gearmodel.fmu_contract import (GEAR_PAIR_DYNAMIC_PARAMETERS, GEAR_PAIR_FAR_ENDS, GEAR_PAIR_MESH_OUTPUTS,
+                                    GEAR_PAIR_STATE_OUTPUTS, HELICAL_GEAR_PAIR)
 from gearmodel.mesh_table import load_table
+from .fmi_robust import STEP_COMPLETE
 from .slave_base import GearPairSlave
 
 BUILD_INFO_FILE = "gearpair_build.json"
@@ -72,6 +87,11 @@ STATE_OUTPUTS = GEAR_PAIR_STATE_OUTPUTS
 MESH_OUTPUTS = GEAR_PAIR_MESH_OUTPUTS
 #: Parameters passed to the library's DynamicParameters (the others are the slave's own).
 DYNAMIC_PARAMETERS = GEAR_PAIR_DYNAMIC_PARAMETERS
+#: The far-end inputs (phi_in, w_in, phi_out, w_out), in the order of the library's far_ends.
+FAR_ENDS = GEAR_PAIR_FAR_ENDS
+#: Index in the state vector of the far-end inputs' age [s] (with shafts; module docstring):
+#: the library's speed-regulator integrator xi, unused by the FMU (its load torque is an input).
+FAR_END_AGE = 12
 
 
 class HelicalGearPair(GearPairSlave):
@@ -101,16 +121,58 @@ class HelicalGearPair(GearPairSlave):
         return dynamics.prepare(self._table, dynamics.DynamicParameters(**kwargs))
 
     def equilibrium(self, model, T1, omega1_start):
-        return dynamics.static_equilibrium(model, None, T1, omega1_start)
+        if not model.params.has_shafts:
+            return dynamics.static_equilibrium(model, None, T1, omega1_start)
+        # the far ends at their start values (age 0: the equilibrium's x[FAR_END_AGE] is 0)
+        far = tuple(getattr(self, n) for n in FAR_ENDS)
+        return dynamics.static_equilibrium(model, None, T1, omega1_start, far_ends=far)
 
     def internal_steps(self, model, dt):
         n, h = dynamics.internal_step(model, dt, self.max_internal_step)
         return n, h, dynamics.MAX_SUBSTEPS
 
     def advance_state(self, model, x, current_time, step_size):
-        return dynamics.advance(x, current_time, step_size, self.T1, self.T2, model, max_step=self.max_internal_step)
+        if not model.params.has_shafts:
+            return dynamics.advance(x, current_time, step_size, self.T1, self.T2, model,
+                                    max_step=self.max_internal_step)
+        x = list(x)
+        age, x[FAR_END_AGE] = x[FAR_END_AGE], 0.0   # the library's xi: 0, as without shafts
+        x_new = dynamics.advance(x, current_time, step_size, self.T1, self.T2, model, max_step=self.max_internal_step,
+                                 far_ends=far_ends_at_age(lambda n: getattr(self, n), age))
+        x_new[FAR_END_AGE] = age + step_size
+        return x_new
 
     def output_values(self, s, model):
+        return self.output_values_at(s, model, None)
+
+    def output_values_at(self, s, model, variables):
         values = {name: s[i] for name, i in STATE_OUTPUTS.items()}
         values.update(zip(MESH_OUTPUTS, dynamics.mesh_output_values(s, model)))
+        if model.params.has_shafts:   # tau_in, tau_out with the far ends at their age
+            get = (lambda n: getattr(self, n)) if variables is None else variables.__getitem__
+            values["tau_in"], values["tau_out"] = dynamics.shaft_torques(s, model,
+                                                                       far_ends_at_age(get, s[FAR_END_AGE]))
+        else:
+            values["tau_in"] = values["tau_out"] = 0.0
         return values
+
+    def set_real(self, vrs, values):
+        machine = self._machine
+        super().set_real(vrs, values)
+        # a far-end input set after a step: known now (age 0), and the shaft torques follow it
+        if (machine == STEP_COMPLETE and self._machine == STEP_COMPLETE and self._x is not None
+                and self._model.params.has_shafts and not _FAR_END_VRS.isdisjoint(vrs)):
+            self._x[FAR_END_AGE] = 0.0
+            self.tau_in, self.tau_out = dynamics.shaft_torques(self._x, self._model,
+                                                               tuple(getattr(self, n) for n in FAR_ENDS))
+
+
+#: Value references of the far-end inputs.
+_FAR_END_VRS = frozenset(HELICAL_GEAR_PAIR.value_reference(n) for n in FAR_ENDS)
+
+
+def far_ends_at_age(get, age):
+    """(phi_in + w_in age, w_in, phi_out + w_out age, w_out): the far ends ``get(name)`` extrapolated
+    over their age [s]."""
+    phi_in, w_in, phi_out, w_out = (get(n) for n in FAR_ENDS)
+    return (phi_in + w_in * age, w_in, phi_out + w_out * age, w_out)

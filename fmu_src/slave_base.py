@@ -4,7 +4,7 @@ A slave (the HelicalGearPair, the drivetrain components) declares its variables 
 FMU contract (``CONTRACT``, :mod:`gearmodel.fmu_contract`) and implements the hooks below;
 the base owns the rest:
 
-* the registration of the contract's variables (inputs continuous, parameters fixed and
+* the registration of the contract's variables in its order (inputs continuous, parameters fixed and
   exact, outputs continuous and calculated, in this order: the value references), their
   units and a complete ModelStructure in the model description;
 * the FMI 2.0 co-simulation state machine (instantiated, initializationMode,
@@ -66,14 +66,18 @@ class SlaveBase(RobustAccess, Fmi2Slave):
             setattr(self, v.name, starts.get(v.name, math.nan))
         for v in contract.outputs:
             setattr(self, v.name, 0.0 if self._fault is None else math.nan)
-        for v in contract.inputs:
-            self._register_real(v.name, causality=Fmi2Causality.input,
-                                variability=Fmi2Variability.continuous, description=v.description)
-        for v in contract.parameters:
-            self._register_real(v.name, causality=Fmi2Causality.parameter,
-                                variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
-                                description=v.description)
-        for v in contract.outputs:
+        # in the contract's order: pythonfmu numbers the variables as they are registered, and the
+        # value reference of a variable is its position in the contract (appended ones included)
+        for v in contract.variables:
+            if v.causality == "input":
+                self._register_real(v.name, causality=Fmi2Causality.input,
+                                    variability=Fmi2Variability.continuous, description=v.description)
+                continue
+            if v.causality == "parameter":
+                self._register_real(v.name, causality=Fmi2Causality.parameter,
+                                    variability=Fmi2Variability.fixed, initial=Fmi2Initial.exact,
+                                    description=v.description)
+                continue
             if v.type == "Integer":   # discrete: an Integer changes only at communication points
                 self._register_integer(v.name, causality=Fmi2Causality.output,
                                        variability=Fmi2Variability.discrete,
@@ -292,6 +296,12 @@ class GearPairSlave(SlaveBase):
         """``{output name: value}`` at the finite state vector ``s`` (a list of floats)."""
         raise NotImplementedError(f"{type(self).__name__} must implement output_values")
 
+    def output_values_at(self, s, model, variables):
+        """:meth:`output_values` with the input values of ``variables`` ({name: float}, e.g. an FMU
+        state's) instead of the instance's: for outputs with direct feedthrough. Default: the
+        outputs do not depend on the inputs."""
+        return self.output_values(s, model)
+
     def model_parameter_problem(self, values):
         """A message naming a parameter the contract's ranges admit but the slave does not, or None."""
         return None
@@ -308,7 +318,6 @@ class GearPairSlave(SlaveBase):
         self._initialized = False  # fmi2ExitInitializationMode succeeded (x, model, fixed valid)
         self._init_stale = True   # outputs in initialization mode do not reflect the last fmi2SetReal
         self._info, self._table, self._torque_limit, starts = {}, None, {}, {}
-        inputs = [v.name for v in self.CONTRACT.inputs]
         try:  # every read of the resources, the start values' conversion included
             with open(os.path.join(self.resources, self.BUILD_INFO_FILE), encoding="utf-8") as fh:
                 info = json.load(fh)
@@ -316,8 +325,14 @@ class GearPairSlave(SlaveBase):
             if not plain_file_name(table_file):
                 raise ValueError(f"table_file={table_file!r} is not a plain file name inside resources/")
             table = self.load_mesh_table(os.path.join(self.resources, table_file), info["table_hash"])
-            torque_limit = {k: build_number(f"torque_limit.{k}", info["torque_limit"][k]) for k in inputs}
-            starts = {v.name: build_number(f"{section}.{v.name}", info[section][v.name])
+            # the build's start values and input limits; a variable the build does not name (one
+            # with a start value of its own, e.g. the shafts' far ends) keeps the contract's start
+            # and range
+            limits = info["torque_limit"]
+            torque_limit = {k.name: build_number(f"torque_limit.{k.name}", limits[k.name])
+                            for k in self.CONTRACT.inputs if k.start is None or k.name in limits}
+            starts = {v.name: build_number(f"{section}.{v.name}", info[section][v.name]
+                                           if v.start is None or v.name in info[section] else v.start)
                       for section, variables in (("inputs", self.CONTRACT.inputs),
                                                  ("parameters", self.CONTRACT.parameters))
                       for v in variables}
@@ -435,20 +450,25 @@ class GearPairSlave(SlaveBase):
 
     def check_inputs(self):
         for v in self.CONTRACT.inputs:
-            value, limit = getattr(self, v.name), self._torque_limit[v.name]
+            value, limit = getattr(self, v.name), self._torque_limit.get(v.name)
             if not finite(value):
                 return f"input {v.name}={value!r} {v.unit} is not a finite number"
-            if abs(value) > limit:
+            if limit is None:   # no build limit: the contract's range
+                problem = v.problem(value)
+                if problem is not None:
+                    return problem
+            elif abs(value) > limit:
                 return (f"input {v.name}={value!r} {v.unit} is beyond the model's range "
                         f"|{v.name}| <= {limit:.6g} {v.unit}")
         return None
 
-    def _outputs(self, x, model):
-        """The output values for state ``x``, or None if any is not finite."""
+    def _outputs(self, x, model, variables=None):
+        """The output values for state ``x`` (with the inputs of ``variables``, default the
+        instance's), or None if any is not finite."""
         s = x.tolist() if hasattr(x, "tolist") else [float(v) for v in x]
         if not all(map(math.isfinite, s)):
             return None
-        values = self.output_values(s, model)
+        values = self.output_values(s, model) if variables is None else self.output_values_at(s, model, variables)
         if not all(map(math.isfinite, values.values())):
             return None
         return values
@@ -546,7 +566,7 @@ class GearPairSlave(SlaveBase):
         if changed:
             return f"the state's parameters {changed} differ from their values at initialization", None
         model = self._model if self._model is not None and self._fixed == fixed else self.prepare_model(fixed)
-        outputs = self._outputs(x, model)
+        outputs = self._outputs(x, model, variables)
         if outputs is None:
             return "the outputs of the state vector are not finite", None
         wrong = sorted(k for k, v in outputs.items() if variables[k] != v)

@@ -203,6 +203,23 @@ HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bendin
     _out("friction_power", "W", "power dissipated by tooth friction, mu F (sum s N l / F omega1 - "
          "sum s N (D - l) / F omega2)"),
     _out("contact_state", "1", "flanks in contact: 1 drive, 0 none (inside the backlash), -1 coast", type="Integer"),
+    # the shafts carried by the pair (appended: the value references above must not move); all 0: no shafts
+    _par("k_shaft_in", "N.m/rad", "input-shaft torsional stiffness between the far end (phi_in) and the pinion "
+         "(0: no shaft; T1 drives the pinion)", 0.0, lo=0.0, hi=1e10, lo_open=False),
+    _par("d_shaft_in", "N.m.s/rad", "input-shaft torsional damping", 0.0, lo=0.0, hi=1e8, lo_open=False),
+    _par("k_shaft_out", "N.m/rad", "output-shaft torsional stiffness between the gear and the far end (phi_out) "
+         "(0: no shaft)", 0.0, lo=0.0, hi=1e10, lo_open=False),
+    _par("d_shaft_out", "N.m.s/rad", "output-shaft torsional damping", 0.0, lo=0.0, hi=1e8, lo_open=False),
+    _in("phi_in", "rad", "angle of the input shaft's far end (e.g. the motor rotor), extrapolated at w_in from the "
+        "time it was set", 0.0, lo=-1e12, hi=1e12),
+    _in("w_in", "rad/s", "speed of the input shaft's far end", 0.0, lo=-1e6, hi=1e6),
+    _in("phi_out", "rad", "angle of the output shaft's far end (e.g. the load), extrapolated at w_out from the time "
+        "it was set", 0.0, lo=-1e12, hi=1e12),
+    _in("w_out", "rad/s", "speed of the output shaft's far end", 0.0, lo=-1e6, hi=1e6),
+    _out("tau_in", "N.m", "input-shaft torque on the pinion, k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - "
+         "omega1), with the far end extrapolated to the output's time", ("phi_in", "w_in")),
+    _out("tau_out", "N.m", "output-shaft torque the gear delivers to the far end, k_shaft_out (theta2 - phi_out) + "
+         "d_shaft_out (omega2 - w_out), with the far end extrapolated to the output's time", ("phi_out", "w_out")),
 ))
 
 #: Gear-pair outputs read from the library's state vector: name -> index in
@@ -211,7 +228,12 @@ GEAR_PAIR_STATE_OUTPUTS = {"y1": 0, "z1": 1, "theta1": 2, "y2": 3, "z2": 4, "the
                            "omega2": 11, "y1_dot": 6, "z1_dot": 7, "y2_dot": 9, "z2_dot": 10}
 GEAR_PAIR_MESH_OUTPUTS = ("F_mesh", "dte", "k_mesh", "friction_power", "contact_state")
 #: FMU parameters passed to gearmodel.dynamics.DynamicParameters under the same names.
-GEAR_PAIR_DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2", "backlash")
+GEAR_PAIR_DYNAMIC_PARAMETERS = ("mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2", "backlash",
+                                "k_shaft_in", "d_shaft_in", "k_shaft_out", "d_shaft_out")
+#: The far ends of the shafts (inputs), in the order of gearmodel.dynamics.advance's ``far_ends``.
+GEAR_PAIR_FAR_ENDS = ("phi_in", "w_in", "phi_out", "w_out")
+#: Outputs from gearmodel.dynamics.shaft_torques(), in its order.
+GEAR_PAIR_SHAFT_OUTPUTS = ("tau_in", "tau_out")
 
 INDUCTION_MOTOR = Contract("InductionMotor", "induction motor rotor on a Kloss torque-speed curve", (
     _in("tau", "N.m", "torque of the coupling shaft on the rotor (positive brakes the motor)", 0.0,

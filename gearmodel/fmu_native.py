@@ -57,6 +57,9 @@ MODEL_SOURCES = {
     "TorsionalSpringDamper": ("torsional_spring_damper.c",),
     "InertiaLoad": ("inertia_load.c", "rotor.c", "rotor.h"),
 }
+#: The model units that define model_inputs_set (model.h: their state follows the setting of
+#: inputs); the generated fmu_config.c gives every other unit the no-op.
+INPUTS_SET_UNITS = frozenset({"HelicalGearPair"})
 TABLE_FILE = "mesh_table.bin"
 TABLE_MAGIC = b"GMTABLE4"
 #: Compiler flags: C99, optimised, portable x86-64 (no -march), no FP contraction (no FMA):
@@ -167,7 +170,11 @@ def config_source(contract: Contract, starts: dict, guid: str, resource_sha256: 
         f"const char fmu_guid[] = {_c_string(guid)};",
         f"const char fmu_resource_sha256[] = {_c_string(resource_sha256)};",
         "const FmuVariable fmu_variables[] = {", *rows, "};",
-        f"const size_t fmu_n_variables = {len(contract.variables)};", ""])
+        f"const size_t fmu_n_variables = {len(contract.variables)};", "",
+        *([] if contract.model_name in INPUTS_SET_UNITS else [
+            "/* This unit keeps nothing of its inputs in its state (model.h). */",
+            "void model_inputs_set(const Model *m, const unsigned int *vr, size_t nvr, double *state) {",
+            "    (void)m;", "    (void)vr;", "    (void)nvr;", "    (void)state;", "}", ""])])
 
 
 def config_header(contract: Contract) -> str:

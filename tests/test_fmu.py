@@ -215,13 +215,15 @@ def test_model_description_units_descriptions_structure(paper):
     names = [sv.get("name") for sv in variables]
     by_causality = {c: [sv.get("name") for sv in variables if sv.get("causality") == c]
                     for c in ("input", "output", "parameter")}
-    assert by_causality == {"input": ["T1", "T2"], "output": list(OUTPUTS) + ["contact_state"],
+    assert by_causality == {"input": ["T1", "T2", "phi_in", "w_in", "phi_out", "w_out"],
+                            "output": list(OUTPUTS) + ["contact_state", "tau_in", "tau_out"],
                             "parameter": ["mu", "c_mesh", "k_bearing", "c_bearing", "m1", "m2", "J1", "J2",
-                                          "omega1_start", "max_internal_step", "backlash"]}
+                                          "omega1_start", "max_internal_step", "backlash",
+                                          "k_shaft_in", "d_shaft_in", "k_shaft_out", "d_shaft_out"]}
     structure = root.find("ModelStructure")
     outputs = [names[int(u.get("index")) - 1] for u in structure.find("Outputs")]
     initial = [names[int(u.get("index")) - 1] for u in structure.find("InitialUnknowns")]
-    assert outputs == list(OUTPUTS) + ["contact_state"] and initial == outputs
+    assert outputs == list(OUTPUTS) + ["contact_state", "tau_in", "tau_out"] and initial == outputs
     exp = root.find("DefaultExperiment")
     assert float(exp.get("stepSize")) == 1e-3 and float(exp.get("stopTime")) > 0
     cs = root.find("CoSimulation").attrib

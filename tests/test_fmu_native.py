@@ -519,3 +519,115 @@ def test_reversing_torque_through_impacts_agrees_with_numpy(native, backlash):
     real = slice(0, len(OUTPUTS))
     assert np.all(dev[real] <= FLOOR_FACTOR * floor[real] + 1e-300), dict(zip(OUTPUTS, dev / (floor + 1e-300)))
     assert np.all(dev[real] / span[real] <= 1e-5), dict(zip(OUTPUTS, dev / span))
+
+
+# ---------------------------------------------------------------------------- shafts (issue 15)
+# The gear pair carrying its shafts: the native FMU against the numpy stepper
+# (gearmodel.dynamics.advance with far_ends) on the same grid from the same static equilibrium.
+# The far ends' affine motion over each step is integrated exactly by both (the C port forms the
+# same matrices: shaftless bit-identity is the existing tests'), so where the run stays in one
+# contact state they agree to ROUND_OFF, as the shaftless FMU; through impacts within numpy's own
+# round-off floor (CONTACT tests above).
+#: The drivetrain's shafts (gearmodel.drivetrain.DrivetrainParameters: an elastic coupling on the
+#: motor side, a stiffer output shaft).
+SHAFTS = {"k_shaft_in": 2e4, "d_shaft_in": 10.0, "k_shaft_out": 2e5, "d_shaft_out": 100.0}
+SHAFT_OUTPUTS = CONTACT_OUTPUTS + ("tau_in", "tau_out")
+
+
+def _shaft_model(built: Built):
+    """(model, params, far ends at the start): the library's model of the FMU's parameters with
+    SHAFTS, and the far ends of the operating point: the input shaft twisted by the start T1
+    (phi_in = T1 / k_in at omega1_start), the output shaft by the start T2 against the gear's
+    static equilibrium (phi_out = theta2 - T2 / k_out at omega2); T1 = T2 = 0 as inputs."""
+    model, p = _contact_model(built, **SHAFTS)
+    T1, T2 = built.info["inputs"]["T1"], built.info["inputs"]["T2"]
+    w1 = p["omega1_start"]
+    w2 = w1 * model.rb1 / model.rb2
+    phi_in = T1 / SHAFTS["k_shaft_in"]
+    theta2 = dynamics.static_equilibrium(model, None, 0.0, w1, far_ends=(phi_in, w1, 0.0, w2))[5]
+    return model, p, (phi_in, w1, theta2 - T2 / SHAFTS["k_shaft_out"], w2)
+
+
+def _shaft_runs(built: Built, n: int, dt: float = 1e-3, speed_in: float = 1.0, hold: bool = False,
+                perturb: float = 0.0):
+    """(FMU rows, numpy rows) of SHAFT_OUTPUTS on the grid k dt from the operating point of
+    _shaft_model, the input shaft's far end turning at speed_in times omega1_start (1: steady)
+    and the output shaft's at omega2. The host sets the far ends at every step (phi + w t_k),
+    or with ``hold`` never after initialization (the FMU extrapolates them by their age); numpy
+    takes them at t_k either way, its tau_in, tau_out (dynamics.shaft_torques) with them at
+    t_{k+1}. numpy's step matrices optionally perturbed by ``perturb`` (relative, fixed seed)."""
+    from gearmodel.dynamics.statics import shaft_torques
+    model, p, (phi_in, w1, phi_out, w2) = _shaft_model(built)
+    w_in = speed_in * w1
+    start = {"T1": 0.0, "T2": 0.0, **SHAFTS, "phi_in": phi_in, "w_in": w_in, "phi_out": phi_out, "w_out": w2}
+    inst = Instance(built, "shafts").init(**start)
+    cs = built.vr["contact_state"]
+    names = OUTPUTS + ("tau_in", "tau_out")
+
+    def row():
+        r = list(inst.get(names))
+        return r[:len(OUTPUTS)] + [float(inst.fmu.getInteger([cs])[0])] + r[len(OUTPUTS):]
+
+    fmu = [row()]
+    for k in range(n):
+        if not hold:
+            inst.set(phi_in=phi_in + w_in * (k * dt), w_in=w_in, phi_out=phi_out + w2 * (k * dt), w_out=w2)
+        inst.step(k * dt, dt)
+        fmu.append(row())
+    inst.free()
+    if perturb:
+        _perturb_steps(model, dynamics.internal_step(model, dt, p["max_internal_step"])[1], perturb)
+    far = (phi_in, w_in, phi_out, w2)
+    x = dynamics.static_equilibrium(model, None, 0.0, p["omega1_start"], far_ends=far)
+    ref = [_contact_row(x, model) + list(shaft_torques(x, model, far))]
+    for k in range(n):
+        t = k * dt
+        far = (phi_in + w_in * t, w_in, phi_out + w2 * t, w2)
+        x = dynamics.advance(x, t, dt, 0.0, 0.0, model, max_step=p["max_internal_step"], far_ends=far)
+        end = (far[0] + w_in * dt, w_in, far[2] + w2 * dt, w2)
+        ref.append(_contact_row(x, model) + list(shaft_torques(x, model, end)))
+    return np.array(fmu), np.array(ref)
+
+
+@pytest.mark.parametrize("hold", [False, True], ids=["set-every-step", "held"])
+def test_shafts_at_the_operating_point_equal_numpy(native, hold):
+    """Both shafts at the drivetrain's stiffness and damping, their far ends turning at the
+    operating speeds (omega1, omega2) for 20 ms, set by the host at every step or held (the FMU
+    then extrapolates them by their age): every output, tau_in and tau_out too, equals the numpy
+    stepper to ROUND_OFF (measured: 1.7e-10 and 1.1e-10 at most, z1_dot; tau_in, tau_out 6e-13).
+    Not vacuous: the pair stays loaded on the drive flanks, the shafts carry the operating torques
+    (the start T1 and T2 within 0.1 %: measured tau_in 999.46 to 1000.72 N m, tau_out within 0.03 %)
+    and the far ends move 0.63 rad."""
+    fmu, ref = _shaft_runs(native, 20, hold=hold)
+    err = _rel_err(fmu, ref)
+    assert np.all(err <= ROUND_OFF), dict(zip(SHAFT_OUTPUTS, err))
+    assert np.all(ref[:, SHAFT_OUTPUTS.index("contact_state")] == 1)
+    tau_in = ref[:, SHAFT_OUTPUTS.index("tau_in")]
+    assert np.all(np.abs(tau_in - native.info["inputs"]["T1"]) <= 1e-3 * native.info["inputs"]["T1"]), tau_in
+    tau_out = ref[:, SHAFT_OUTPUTS.index("tau_out")]
+    assert np.all(np.abs(tau_out - native.info["inputs"]["T2"]) <= 1e-3 * native.info["inputs"]["T2"]), tau_out
+
+
+def test_shafts_through_contact_changes_agree_with_numpy(native):
+    """The input shaft's far end at 0.8 omega1 (a motor falling behind): the input shaft unwinds,
+    the mesh unloads after 15 ms and the output shaft drives the gear into free flight and onto
+    the coast flanks (tau_in reverses: down to -1375 N m). Up to the first loss of contact the FMU
+    equals numpy to ROUND_OFF (measured 1.7e-11); over the 40 ms its deviation stays within
+    FLOOR_FACTOR times numpy's own round-off floor (1e-14 relative perturbation of its step
+    matrices, as the contact-change tests above; measured 0.01 to 0.47 times the floor) and within
+    1e-5 of each signal's range (measured 1e-9), and the contact states agree at every point."""
+    fmu, ref = _shaft_runs(native, 40, speed_in=0.8)
+    state = ref[:, SHAFT_OUTPUTS.index("contact_state")]
+    assert set(state.astype(int).tolist()) == {-1, 0, 1}
+    np.testing.assert_array_equal(fmu[:, SHAFT_OUTPUTS.index("contact_state")], state)
+    first_loss = int(np.argmax(state != 1))
+    assert first_loss > 10
+    err = _rel_err(fmu[:first_loss], ref[:first_loss])
+    assert np.all(err <= ROUND_OFF), dict(zip(SHAFT_OUTPUTS, err))
+    _, perturbed = _shaft_runs(native, 40, speed_in=0.8, perturb=1e-14)
+    floor = np.abs(perturbed - ref).max(axis=0)
+    dev = np.abs(fmu - ref).max(axis=0)
+    span = np.ptp(ref, axis=0) + 1e-300
+    real = [i for i, name in enumerate(SHAFT_OUTPUTS) if name != "contact_state"]
+    assert np.all(dev[real] <= FLOOR_FACTOR * floor[real] + 1e-300), dict(zip(SHAFT_OUTPUTS, dev / (floor + 1e-300)))
+    assert np.all(dev[real] / span[real] <= 1e-5), dict(zip(SHAFT_OUTPUTS, dev / span))

@@ -474,7 +474,10 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
      * consistent with the state, which fmi2GetFMUstate relies on). */
     if (in->machine == ST_STEP_COMPLETE && in->initialized) {
         char msg[MSG_LEN];
-        if (ensure_prepared(in, in->fixed, msg, sizeof msg) == 0) model_outputs(in->model, in->values, in->x, in->values);
+        if (ensure_prepared(in, in->fixed, msg, sizeof msg) == 0) {
+            model_inputs_set(in->model, vr, nvr, in->x);   /* e.g. the inputs' age restarts */
+            model_outputs(in->model, in->values, in->x, in->values);
+        }
     }
     return fmi2OK;
 }

@@ -22,6 +22,23 @@
  * states the equations and the sign conventions; the numpy and the C steppers agree to
  * round-off (tests/test_fmu_native.py).
  *
+ * Shafts (parameters k_shaft_in, d_shaft_in, k_shaft_out, d_shaft_out; all 0: none, and every
+ * operation as without them): the input shaft drives the pinion with tau_in = k_in (phi_in -
+ * theta1) + d_in (w_in - theta1_dot), the gear drives the output shaft with tau_out = k_out
+ * (theta2 - phi_out) + d_out (theta2_dot - w_out). Their springs and dampers are in the linear
+ * part of every contact state (so also in f_max and the internal step limit); their far ends,
+ * the inputs phi_in, w_in, phi_out, w_out, are known at the time the host set them and move at
+ * their speed, and enter as the effective constant inputs T1 + k_in phi_in(t) + d_in w_in and
+ * T2 - k_out phi_out(t) - d_out w_out, affine in time and integrated exactly (an input a + b tau
+ * over a step s adds g0 a + s g1 b, g1 = s phi_2(A s) B): the constant inputs' share of the
+ * fused product of sub-step k is bias_0 + k dbias (one vector add per sub-step), and a ladder
+ * piece takes them at its start with their slope (gearmodel.dynamics.advance with far_ends,
+ * docs/theory-dynamics.md "Shafts carried by the gear pair"). The absolute angles enter as
+ * k phi_in - k theta1 through the matrices, the same cancellation as the mesh approach g . q.
+ * The age of the far-end inputs (the time since they were set; one for all four: a host sets
+ * them together) is the state's x[12] (FAR_END_AGE), so that tau_in and tau_out, at the far
+ * ends of that age, follow from the inputs and the state (FMU states stay consistent).
+ *
  * References: the reference paper (shared/paper); A. Kahraman, J. Mech. Des. 116 (1994)
  * 706-712; M. Hochbruck, A. Ostermann, SIAM J. Numer. Anal. 43 (2005) 1069-1090;
  * C. Van Loan, IEEE Trans. Autom. Control 23 (1978) 395-404. */
@@ -56,6 +73,11 @@ enum { NMOV = 12, NCOL = 20, C_U = 12, C_U3 = 16, NROW = 24, NROW_USED = 22, R_D
 static const int STEP_ROWS[NROW_USED] = {0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 24, 25, 28, 29, 30, 31, 32, 33, 34, 35};
 #define N_CACHE 4
 #define PI 3.14159265358979323846
+/* The state vector's x[12] is the library's speed-regulator integrator, which the FMU never
+ * uses (its load is an input): with shafts it holds the age of the far-end inputs, the time
+ * since the host set them (0 at initialization and whenever it sets phi_in, w_in, phi_out or
+ * w_out; + dt per step), so that the outputs are a function of the inputs and the state. */
+#define FAR_END_AGE 12
 
 /* Library constants (gearmodel.dynamics.DynamicParameters defaults). */
 static const double NOMINAL_SPEED = 31.56e3 / 1000.0;    /* PAPER_POWER / PAPER_TORQUE [rad/s] */
@@ -69,6 +91,10 @@ typedef struct {
      * product over contiguous rows; and the same rows' columns of T1 and T2. */
     double step_t[NCOL * NROW];
     double bias_rows[2 * NROW];
+    /* With shafts: the same rows' response to the slopes (b1, b2) of T1 and T2 over the
+     * sub-step (slope_rows, NROW per slope), and that of the work buffer of x_k (init_slope,
+     * the stages of the sub-step from x_k; its x and delta rows are 0). */
+    double slope_rows[2 * NROW], init_slope[2 * NROW];
     /* The stages' 4x4 blocks, stored by columns (block_apply): h2t[4 i + j] = h2[j][i]. */
     double h2t[16], h31t[16], h32t[16];
 } Propagator;
@@ -91,6 +117,8 @@ struct Model {
     double mu_par, c_mesh, kb, cbr, J1, J2, m1, m2, omega1;
     double cb, sb, pitch, k0, f_max, h_max, ph0;
     double backlash, j_bn, coast_offset, k0c;   /* j_wt, j_bn [m], phi_c0, mean coast stiffness */
+    double k_in, d_in, k_out, d_out;   /* the shafts: stiffness and damping, input and output */
+    int shaft_in, shaft_out, shaft;     /* which shafts are present (any k or d nonzero) */
     int uniform;
     int pow2;   /* uniform with a power-of-two number of phases */
     double g[6], mass[6], k_lin[36], c_lin[36];
@@ -181,6 +209,13 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
     /* the nominal speed of the internal step limit: |omega1_start| (backward running too) */
     m->omega1 = values[VR_OMEGA1_START] != 0 ? fabs(values[VR_OMEGA1_START]) : NOMINAL_SPEED;
     m->backlash = values[VR_BACKLASH];
+    m->k_in = values[VR_K_SHAFT_IN];
+    m->d_in = values[VR_D_SHAFT_IN];
+    m->k_out = values[VR_K_SHAFT_OUT];
+    m->d_out = values[VR_D_SHAFT_OUT];
+    m->shaft_in = m->k_in != 0.0 || m->d_in != 0.0;
+    m->shaft_out = m->k_out != 0.0 || m->d_out != 0.0;
+    m->shaft = m->shaft_in || m->shaft_out;
     m->cb = cos(m->t.beta_b);
     m->sb = sin(m->t.beta_b);
     m->pitch = 2.0 * PI / m->t.z1;
@@ -232,6 +267,12 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
             m->k_lin[i * 6 + j] = diag_k + m->k0 * (m->g[i] * m->g[j]);
             m->c_lin[i * 6 + j] = diag_c + m->c_mesh * (m->g[i] * m->g[j]);
         }
+    if (m->shaft) {   /* the shafts' springs and dampers on the pinion's and the gear's rotation */
+        m->k_lin[2 * 6 + 2] += m->k_in;
+        m->c_lin[2 * 6 + 2] += m->d_in;
+        m->k_lin[5 * 6 + 5] += m->k_out;
+        m->c_lin[5 * 6 + 5] += m->d_out;
+    }
     for (i = 0; i < 6; i++)
         for (j = 0; j < 6; j++) kk[i * 6 + j] = m->k_lin[i * 6 + j] / sqrt(m->mass[i] * m->mass[j]);
     lam = dense_sym_max_eigenvalue(6, kk);
@@ -282,6 +323,8 @@ int model_prepare(Model *m, const double *values, char *msg, size_t msg_len) {
 static void system_matrices(const Model *m, int state, double *a, double *b) {
     const double wn[6] = {m->cb, m->sb, 0.0, -m->cb, -m->sb, 0.0};
     const double k0s = m->law.k0[state + 1], cms = m->law.cm[state + 1];
+    /* the shafts' stiffness and damping on theta1 and theta2, in every contact state */
+    const double ks[6] = {0.0, 0.0, m->k_in, 0.0, 0.0, m->k_out}, ds[6] = {0.0, 0.0, m->d_in, 0.0, 0.0, m->d_out};
     int i, j;
     memset(a, 0, sizeof(double) * NX * NX);
     memset(b, 0, sizeof(double) * NX * NU);
@@ -291,8 +334,13 @@ static void system_matrices(const Model *m, int state, double *a, double *b) {
         for (j = 0; j < 6; j++) {
             double diag_k = (i == j && i != 2 && i != 5) ? m->kb : 0.0;
             double diag_c = (i == j && i != 2 && i != 5) ? m->cbr : 0.0;
-            a[(6 + i) * NX + j] = -(diag_k + k0s * (m->g[i] * m->g[j])) * minv;
-            a[(6 + i) * NX + 6 + j] = -(diag_c + cms * (m->g[i] * m->g[j])) * minv;
+            double kij = diag_k + k0s * (m->g[i] * m->g[j]), cij = diag_c + cms * (m->g[i] * m->g[j]);
+            if (m->shaft && i == j) {   /* (without shafts not even + 0.0: the same bits as ever) */
+                kij += ks[i];
+                cij += ds[i];
+            }
+            a[(6 + i) * NX + j] = -kij * minv;
+            a[(6 + i) * NX + 6 + j] = -cij * minv;
         }
         b[(6 + i) * NU + 0] = -m->g[i] * minv;
         b[(6 + i) * NU + 1] = wn[i] * minv;   /* friction force along the tooth normal, w_n */
@@ -335,14 +383,51 @@ static void fused_outputs(const double *rows, const double *c, const double *phi
     memcpy(out + B_S3 * NBUF, t4, sizeof t4);
 }
 
+/* The fused step's response to the slopes b (T1, T2) of the constant inputs (NOUT x 2, like
+ * fused_outputs for two more buffer columns): rows 0..12 rs (x_{n+1}), C rs, and the stages'
+ * linear parts C (phi_s2 rs + v2), C (phi_s3 rs + v3), v2 and v3 their own shares (13 x 2). */
+static void slope_outputs(const double *c, const double *phi_s2, const double *phi_s3, const double *rs,
+                          const double *v2, const double *v3, double *out) {
+    double t[NX * 2], t2[4 * 2];
+    int i;
+    memset(out, 0, sizeof(double) * NOUT * 2);
+    memcpy(out, rs, sizeof(double) * NX * 2);
+    dense_matmul(4, NX, 2, c, rs, t2);
+    memcpy(out + B_Y * 2, t2, sizeof t2);
+    dense_matmul(NX, NX, 2, phi_s2, rs, t);
+    for (i = 0; i < NX * 2; i++) t[i] += v2[i];
+    dense_matmul(4, NX, 2, c, t, t2);
+    memcpy(out + B_S2 * 2, t2, sizeof t2);
+    dense_matmul(NX, NX, 2, phi_s3, rs, t);
+    for (i = 0; i < NX * 2; i++) t[i] += v3[i];
+    dense_matmul(4, NX, 2, c, t, t2);
+    memcpy(out + B_S3 * 2, t2, sizeof t2);
+}
+
 /* The arrays of one propagator's computation (make_propagator). */
 typedef struct {
     double a[NX * NX], b[NX * NU], dsc[NX];
     double phi[NX * NX], g0[NX * NU], g1[NX * NU], phi_s2[NX * NX], g0_s2[NX * NU], phi_s3[NX * NX];
-    double g0_s3[NX * NU], g1_s3[NX * NU];
+    double g0_s3[NX * NU], g1_s3[NX * NU], g1_s2[NX * NU];
     double c[4 * NX], r[NX * NBUF], ident[NX * NBUF], gc2[NX * NBUF], gc3[NX * NBUF];
+    double rs[NX * 2], v2[NX * 2], v3[NX * 2], zero[NX * 2], slope_step[NOUT * 2], slope_init[NOUT * 2];
     double work[DENSE_EXPRK3_WORK(NX, NU)];
 } PropagatorScratch;
+
+/* g1_s2 = (h/3) phi_2(A h/3) B, the stage at h/3's response to a ramp input (only with shafts:
+ * without, the propagator is the same as ever): the balancing of dense_exprk3 (the same
+ * scales), one two-level block exponential at h/3, unscaled. In the caller's workspace
+ * (DENSE_EXPRK3_WORK(NX, NU) doubles, after dense_exprk3 is done with it). */
+static int stage2_phi2(const double *a, const double *b, const double *dsc, double h, double *work, double *g1_s2) {
+    double *as = work, *bs = as + NX * NX, *ssc = bs + NX * NU, *e = ssc + NU, *e0 = e + NX * NX, *e1 = e0 + NX * NU;
+    double *phi_work = e1 + NX * NU;
+    int i, j;
+    dense_balance(NX, NU, a, b, dsc, h, as, bs, ssc);
+    if (dense_phi_blocks(NX, NU, as, bs, h / 3.0, 2, phi_work, e, e0, e1)) return 1;
+    for (i = 0; i < NX; i++)
+        for (j = 0; j < NU; j++) g1_s2[i * NU + j] = e1[i * NU + j] * (dsc[i] / ssc[j]);
+    return 0;
+}
 
 /* The fused propagator `p` and/or the ladder piece `piece` (either may be NULL) of step h in
  * contact state `state` (gearmodel.dynamics.propagator._make_propagator), in scratch s. */
@@ -350,7 +435,7 @@ static int propagator_into(const Model *m, double h, int state, Propagator *p, C
                            PropagatorScratch *s) {
     double *a = s->a, *b = s->b, *dsc = s->dsc;
     double *phi = s->phi, *g0 = s->g0, *g1 = s->g1, *phi_s2 = s->phi_s2, *g0_s2 = s->g0_s2, *phi_s3 = s->phi_s3;
-    double *g0_s3 = s->g0_s3, *g1_s3 = s->g1_s3;
+    double *g0_s3 = s->g0_s3, *g1_s3 = s->g1_s3, *g1_s2 = m->shaft ? s->g1_s2 : NULL;
     const DenseExpRK3 blocks = {phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3};
     double *c = s->c, *r = s->r, *ident = s->ident, *gc2 = s->gc2, *gc3 = s->gc3, *work = s->work, om;
     int i, j, k;
@@ -358,7 +443,9 @@ static int propagator_into(const Model *m, double h, int state, Propagator *p, C
     om = 2.0 * PI * (m->f_max > 1.0 ? m->f_max : 1.0);
     for (i = 0; i < NX; i++) dsc[i] = (i >= 6 && i < 12) ? om : 1.0;
     if (dense_exprk3(NX, NU, a, b, dsc, h, work, &blocks)) return 1;
-    if (piece != NULL) contact_piece_init(piece, state, NU, phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3);
+    if (g1_s2 != NULL && stage2_phi2(a, b, dsc, h, work, g1_s2)) return 1;
+    if (piece != NULL)
+        contact_piece_init(piece, state, NU, phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3, g1_s2, h);
     if (p == NULL) return 0;
     output_matrix(m, c);
     memset(r, 0, sizeof s->r);
@@ -399,6 +486,35 @@ static int propagator_into(const Model *m, double h, int state, Propagator *p, C
         for (j = 0; j < NMOV; j++) p->step_t[j * NROW + i] = row[j];
         for (j = 0; j < 2 * 4; j++) p->step_t[(C_U + j) * NROW + i] = row[B_U + j];
         for (j = 0; j < 2; j++) p->bias_rows[j * NROW + i] = row[B_C + j];
+    }
+    memset(p->slope_rows, 0, sizeof p->slope_rows);
+    memset(p->init_slope, 0, sizeof p->init_slope);
+    if (g1_s2 != NULL) {
+        /* T_c(t_n + tau) = a_n + b tau over the sub-step from x_n: x_{n+1} gains h g1_c b, and
+         * the next sub-step's stages, whose inputs start at a_{n+1} = a_n + h b, gain
+         * C (phi_s2 h g1_c b + g0_s2,c h b + (h/3) g1_s2,c b) and C (phi_s3 h g1_c b +
+         * g0_s3,c h b + (2h/3) g1_s3,c b) (an input a + b tau over a step s adds g0 a + s g1 b:
+         * int_0^s exp(A (s - tau)) tau dtau = s^2 phi_2(A s)). The stages of the sub-step from
+         * x_k itself (init) gain (h/3) g1_s2,c b and (2h/3) g1_s3,c b. */
+        for (i = 0; i < NX; i++)
+            for (j = 0; j < 2; j++) {
+                s->rs[i * 2 + j] = h * g1[i * NU + 4 + j];
+                s->v2[i * 2 + j] = h * g0_s2[i * NU + 4 + j] + (h / 3.0) * g1_s2[i * NU + 4 + j];
+                s->v3[i * 2 + j] = h * g0_s3[i * NU + 4 + j] + (2.0 * h / 3.0) * g1_s3[i * NU + 4 + j];
+                s->zero[i * 2 + j] = 0.0;
+            }
+        slope_outputs(c, phi_s2, phi_s3, s->rs, s->v2, s->v3, s->slope_step);
+        for (i = 0; i < NX; i++)
+            for (j = 0; j < 2; j++) {
+                s->v2[i * 2 + j] = (h / 3.0) * g1_s2[i * NU + 4 + j];
+                s->v3[i * 2 + j] = (2.0 * h / 3.0) * g1_s3[i * NU + 4 + j];
+            }
+        slope_outputs(c, phi_s2, phi_s3, s->zero, s->v2, s->v3, s->slope_init);
+        for (i = 0; i < NROW_USED; i++)
+            for (j = 0; j < 2; j++) {
+                p->slope_rows[j * NROW + i] = s->slope_step[STEP_ROWS[i] * 2 + j];
+                p->init_slope[j * NROW + i] = s->slope_init[STEP_ROWS[i] * 2 + j];
+            }
     }
     p->h = h;
     return 0;
@@ -505,8 +621,13 @@ static double periodic_interp(const Model *m, const double *row, double ph) {
 int model_initial_state(Model *m, const double *values, double *x, char *msg, size_t msg_len) {
     double T1 = values[VR_T1], omega1 = values[VR_OMEGA1_START], sigma, mu, fl1, f, k, fn, e0, delta, fb;
     double y1, z1, y2, z2, ph;
-    int coast = T1 < 0.0;   /* the flank T1 loads: the coast rows at the coast phase for T1 < 0 */
+    int coast;
     (void)msg; (void)msg_len;
+    /* gearmodel.dynamics.static_equilibrium with far ends: the pinion carries T1 and the input
+     * shaft's torque at the far ends' start values (theta1 = 0, the twist the host set); the
+     * gear balances as without shafts */
+    if (m->shaft) T1 = (T1 + m->k_in * (values[VR_PHI_IN] - 0.0)) + m->d_in * (values[VR_W_IN] - omega1);
+    coast = T1 < 0.0;   /* the flank T1 loads: the coast rows at the coast phase for T1 < 0 */
     ph = coast ? contact_mod1(m->coast_offset - 0.0 / m->pitch) : 0.0;
     sigma = tanh(omega1 / FRICTION_SPEED_SCALE);
     mu = m->mu_par * sigma;
@@ -586,16 +707,13 @@ HOT_INLINE void block_apply(const double *restrict base, const double *restrict 
  * supports it (no FMA either way: the results are the same on every processor;
  * GEARMODEL_BASELINE_ONLY builds the baseline alone, which tests/test_fmu_native_c.py
  * compares bit for bit). */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
-    && !defined(__SANITIZE_ADDRESS__) && !defined(GEARMODEL_BASELINE_ONLY)
-__attribute__((target_clones("avx2", "default")))
-#endif
-static long substeps(const Model *m, const Propagator *p, int state, long n, const double *bias, double *cur,
-                     double *prev, int *event, int *seen) {
+HOT_INLINE long substeps_body(const Model *m, const Propagator *p, int state, long n, double *bias,
+                              const double *dbias, double *cur, double *prev, int *event, int *seen) {
     const double *M = p->step_t, ip = 1.0 / m->pitch;
     const double k0s = m->law.k0[state + 1], cms = m->law.cm[state + 1];
     double other[NROW], *nxt = other, *tmp, *first = cur, r[4], u2[4], u3[4], z2[4], t3[4], z3[4], f, f2, f3;
     long s;
+    int i;
     *event = 0;
     for (s = 0;; s++) {
         /* the inputs at x_n, and the check that x_n is in the state of the sub-step into it */
@@ -622,15 +740,44 @@ static long substeps(const Model *m, const Propagator *p, int state, long n, con
         tmp = cur;
         cur = nxt;
         nxt = tmp;
+        if (dbias != NULL)   /* shafts: the next sub-step's constant inputs, a_{n+1} = a_n + h b */
+            for (i = 0; i < NROW; i++) bias[i] += dbias[i];
     }
     if (cur != first) memcpy(first, cur, sizeof other);
     return s;
 }
 
+/* substeps_body for constant inputs (bias: their share of every product) and, with shafts,
+ * for T1, T2 affine in time (the bias of sub-step k is bias_0 + k dbias, one vector add per
+ * sub-step; bias is advanced in place). Two functions, so that the shaftless loop has no
+ * test in it. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(__SANITIZE_ADDRESS__) && !defined(GEARMODEL_BASELINE_ONLY)
+#define SUBSTEP_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define SUBSTEP_CLONES
+#endif
+SUBSTEP_CLONES
+static long substeps(const Model *m, const Propagator *p, int state, long n, double *bias, double *cur, double *prev,
+                     int *event, int *seen) {
+    return substeps_body(m, p, state, n, bias, NULL, cur, prev, event, seen);
+}
+
+SUBSTEP_CLONES
+static long substeps_sloped(const Model *m, const Propagator *p, int state, long n, double *bias, const double *dbias,
+                            double *cur, double *prev, int *event, int *seen) {
+    return substeps_body(m, p, state, n, bias, dbias, cur, prev, event, seen);
+}
+
+/* The far ends at the age a of their inputs (the time since they were set, x[FAR_END_AGE]):
+ * phi + w a, as the host knows them, moving at their speed. */
+static double far_angle(double phi, double w, double age) { return phi + w * age; }
+
 int model_step(Model *m, const double *values, double t, double dt, const double *x_in, double *x_out, char *msg,
                size_t msg_len) {
     double lim = m->h_max, q, h;
-    double bias[NROW], work[NROW], x[NX], prev[NMOV], c[CONTACT_NC];
+    double bias[NROW], dbias[NROW], work[NROW], x[NX], prev[NMOV], c[CONTACT_NC], c0[2], slope[CONTACT_NS];
+    double c_k[CONTACT_NC];
     const Propagator *p;
     StepCache *cache;
     LadderContext lc;
@@ -660,6 +807,19 @@ int model_step(Model *m, const double *values, double t, double dt, const double
     c[0] = values[VR_T1];
     c[1] = values[VR_T2];
     c[2] = 0.0;   /* no speed regulator: omega2_ref unused */
+    if (m->shaft) {
+        /* The far ends over the step, phi_in(t_n + tau) = phi_in,n + w_in tau (phi_in,n at the
+         * inputs' age), enter as the effective constant inputs of the linear part (its K, C carry
+         * the shafts): T1_eff = T1 + k_in phi_in(t) + d_in w_in, T2_eff = T2 - k_out phi_out(t) -
+         * d_out w_out, affine in time with the slopes b = (k_in w_in, -k_out w_out). */
+        const double age = x_in[FAR_END_AGE], w_in = values[VR_W_IN], w_out = values[VR_W_OUT];
+        c[0] = (c[0] + m->k_in * far_angle(values[VR_PHI_IN], w_in, age)) + m->d_in * w_in;
+        c[1] = (c[1] - m->k_out * far_angle(values[VR_PHI_OUT], w_out, age)) - m->d_out * w_out;
+        slope[0] = m->k_in * w_in;
+        slope[1] = -(m->k_out * w_out);
+    }
+    c0[0] = c[0];
+    c0[1] = c[1];
     memcpy(x, x_in, sizeof x);
     /* gearmodel.dynamics.advance: the sub-steps in the contact state of x_k, each state change
      * located from the start of the sub-step it happens in; then the new state's sub-steps. */
@@ -671,6 +831,11 @@ int model_step(Model *m, const double *values, double t, double dt, const double
             snprintf(msg, msg_len, "the propagator for the internal step %.17g s could not be computed", h);
             return 1;
         }
+        if (m->shaft) {   /* the constant inputs at the start of sub-step k, t_n + k h */
+            const double tk = (double)k * h;
+            c[0] = c0[0] + tk * slope[0];
+            c[1] = c0[1] + tk * slope[1];
+        }
         /* The work buffer of x_k: init @ [x_k, 0, 0, T1, T2, 0] at the rows STEP_ROWS. Rows
          * 0..11 of init are unit rows (x_k itself); the output rows' sums skip the buffer's
          * zero entries (the same sums). */
@@ -681,11 +846,18 @@ int model_step(Model *m, const double *values, double t, double dt, const double
             double acc = 0.0;
             for (j = 0; j < NX; j++) acc += row[j] * x[j];
             work[i] = (acc + row[B_C] * c[0]) + row[B_C + 1] * c[1];
+            if (m->shaft) work[i] += p->init_slope[i] * slope[0] + p->init_slope[NROW + i] * slope[1];
         }
         /* The constant inputs' share of every product, once per run of sub-steps. */
         for (i = 0; i < NROW; i++) bias[i] = p->bias_rows[i] * c[0] + p->bias_rows[NROW + i] * c[1];
+        if (m->shaft)
+            for (i = 0; i < NROW; i++) {
+                bias[i] += p->slope_rows[i] * slope[0] + p->slope_rows[NROW + i] * slope[1];
+                dbias[i] = p->bias_rows[i] * (h * slope[0]) + p->bias_rows[NROW + i] * (h * slope[1]);
+            }
         {
-            long done = substeps(m, p, state, n - k, bias, work, prev, &event, &seen);
+            long done = m->shaft ? substeps_sloped(m, p, state, n - k, bias, dbias, work, prev, &event, &seen)
+                                 : substeps(m, p, state, n - k, bias, work, prev, &event, &seen);
             k += done;
             memcpy(x, work, sizeof(double) * NMOV);
             if (event == 0) break;
@@ -698,14 +870,22 @@ int model_step(Model *m, const double *values, double t, double dt, const double
         }
         if (event == 2) memcpy(x, prev, sizeof prev);   /* redo the sub-step into x_k from x_{k-1} */
         else k++;                                      /* the sub-step from x_k */
-        if (contact_located_substep(&m->law, ladder_piece, &lc, c, x, NULL) != 0) {
+        memcpy(c_k, c, sizeof c_k);
+        if (m->shaft) {   /* the constant inputs at the start of that sub-step, t_n + (k - 1) h */
+            const double tk = (double)(k - 1) * h;
+            c_k[0] = c0[0] + tk * slope[0];
+            c_k[1] = c0[1] + tk * slope[1];
+        }
+        if (contact_located_substep(&m->law, ladder_piece, &lc, c_k, m->shaft ? slope : NULL, h, x, NULL) != 0) {
             snprintf(msg, msg_len, "the propagators of the contact-change ladder for the internal step %.17g s could "
                      "not be computed", h);
             return 1;
         }
     }
     memcpy(x_out, x, sizeof(double) * NMOV);
-    x_out[NMOV] = x_in[NMOV];
+    /* x[12] is the age of the far-end inputs with shafts (they are held over the step), else
+     * the library's regulator integrator, constant without a regulator */
+    x_out[FAR_END_AGE] = m->shaft ? x_in[FAR_END_AGE] + dt : x_in[FAR_END_AGE];
     return 0;
 }
 
@@ -735,4 +915,22 @@ void model_outputs(const Model *m, const double *values, const double *s, double
     out[VR_K_MESH] = k;
     out[VR_FRICTION_POWER] = q[1] * s[8] - q[2] * s[11] - q[0] * (m->cb * (s[6] - s[9]) + m->sb * (s[7] - s[10]));
     out[VR_CONTACT_STATE] = (double)contact_state_of(f);
+    /* gearmodel.dynamics.shaft_torques with the far ends at their inputs' age: the input
+     * shaft's torque on the pinion and the torque the gear delivers to the output shaft */
+    out[VR_TAU_IN] = m->shaft_in ? m->k_in * (far_angle(values[VR_PHI_IN], values[VR_W_IN], s[FAR_END_AGE]) - s[2])
+                                       + m->d_in * (values[VR_W_IN] - s[8])
+                                 : 0.0;
+    out[VR_TAU_OUT] = m->shaft_out
+                          ? m->k_out * (s[5] - far_angle(values[VR_PHI_OUT], values[VR_W_OUT], s[FAR_END_AGE]))
+                                + m->d_out * (s[11] - values[VR_W_OUT])
+                          : 0.0;
+}
+
+/* Setting a far-end input restarts its age (the host knows the far end now); without shafts
+ * x[12] is left alone. */
+void model_inputs_set(const Model *m, const unsigned int *vr, size_t nvr, double *state) {
+    size_t i;
+    if (!m->shaft) return;
+    for (i = 0; i < nvr; i++)
+        if (vr[i] == VR_PHI_IN || vr[i] == VR_W_IN || vr[i] == VR_PHI_OUT || vr[i] == VR_W_OUT) state[FAR_END_AGE] = 0.0;
 }

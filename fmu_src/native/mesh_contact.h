@@ -40,6 +40,9 @@
 #define CONTACT_NX 13
 #define CONTACT_NU 4
 #define CONTACT_NC 3
+/* The constant inputs that may vary affinely over a sub-step, a + b tau: T1 and T2 (the
+ * effective torques of the shafts' far ends, helical_gear_pair.c). */
+#define CONTACT_NS 2
 
 enum { CONTACT_COAST = -1, CONTACT_FREE = 0, CONTACT_DRIVE = 1 };
 
@@ -183,33 +186,42 @@ CONTACT_INLINE double contact_inputs(const ContactLaw *c, int state, double delt
 /* One ExpRK3 step of length h/2^l in one contact state, in the textbook form of
  * gearmodel.dynamics.stepper._piece_function (the stages' matrices of the state's linear
  * part; row-major, 13 rows): X2 = phi2 x + a2u u_n + a2c c, X3 = phi3 x + a3u u_n +
- * a3u2 u_2 + a3c c, x_{n+1} = phi x + a1u u_n + a1u3 u_3 + a1c c. */
+ * a3u2 u_2 + a3c c, x_{n+1} = phi x + a1u u_n + a1u3 u_3 + a1c c. With constant inputs
+ * affine over the piece, c + b tau (b: the slopes of T1, T2), each line adds the exact
+ * response to b tau: int_0^s exp(A (s - tau)) tau dtau B = s g1(s), s the line's step
+ * (g1(s) = s phi_2(A s) B): a2s b, a3s b and a1s b, a2s = (h/3) g1_s2, a3s = (2h/3) g1_s3,
+ * a1s = h g1 on the columns of T1 and T2 (`sloped` 0: none formed). */
 typedef struct {
-    int state;
+    int state, sloped;
     double phi[CONTACT_NX * CONTACT_NX], phi2[CONTACT_NX * CONTACT_NX], phi3[CONTACT_NX * CONTACT_NX];
     double a2u[CONTACT_NX * CONTACT_NU], a2c[CONTACT_NX * CONTACT_NC];
     double a3u[CONTACT_NX * CONTACT_NU], a3u2[CONTACT_NX * CONTACT_NU], a3c[CONTACT_NX * CONTACT_NC];
     double a1u[CONTACT_NX * CONTACT_NU], a1u3[CONTACT_NX * CONTACT_NU], a1c[CONTACT_NX * CONTACT_NC];
+    double a2s[CONTACT_NX * CONTACT_NS], a3s[CONTACT_NX * CONTACT_NS], a1s[CONTACT_NX * CONTACT_NS];
 } ContactPiece;
 
-/* The piece of contact state `state` from the propagator blocks of its step (row-major, 13
+/* The piece of contact state `state` from the propagator blocks of its step h (row-major, 13
  * rows; the g arrays have `nu` >= 7 columns: the four varying inputs, then T1, T2, w2):
  * phi = exp(A h), g0 = h phi_1(A h) B, g1 = h phi_2(A h) B, and the same at h/3 (phi_s2,
- * g0_s2) and 2h/3 (phi_s3, g0_s3, g1_s3). */
+ * g0_s2) and 2h/3 (phi_s3, g0_s3, g1_s3); g1_s2 = (h/3) phi_2(A h/3) B forms the slope
+ * matrices (NULL: a piece for constant inputs only). */
 void contact_piece_init(ContactPiece *p, int state, int nu, const double *phi, const double *g0, const double *g1,
                         const double *phi_s2, const double *g0_s2, const double *phi_s3, const double *g0_s3,
-                        const double *g1_s3);
+                        const double *g1_s3, const double *g1_s2, double h);
 
 /* The piece of contact state `state` at ladder level `level` (step h / 2^level), or NULL if
  * it cannot be formed; ctx is the caller's (the model unit forms them on first use). */
 typedef const ContactPiece *(*ContactLadder)(void *ctx, int state, int level);
 
 /* One internal sub-step h from the full state x (13, overwritten by the result) with the
- * constant inputs c (T1, T2, w2), the changes of contact state located on the dyadic ladder
- * (gearmodel.dynamics.stepper._located_substep). *events (optional) is increased by the
- * number of located changes. 0 on success; 1 if a piece of the ladder could not be formed. */
-int contact_located_substep(const ContactLaw *law, ContactLadder ladder, void *ctx, const double *c, double *x,
-                            long *events);
+ * constant inputs c (T1, T2, w2) at its start, the changes of contact state located on the
+ * dyadic ladder (gearmodel.dynamics.stepper._located_substep). slope (NULL: none) gives
+ * T1, T2 affine over the sub-step, c + slope tau: a piece starting at tau0 takes them at
+ * tau0 and their slope exactly (its ladder pieces must be sloped). *events (optional) is
+ * increased by the number of located changes. 0 on success; 1 if a piece of the ladder
+ * could not be formed. */
+int contact_located_substep(const ContactLaw *law, ContactLadder ladder, void *ctx, const double *c,
+                            const double *slope, double h, double *x, long *events);
 
 /* The contact state at the full state x (13): the sign of the mesh force there. */
 int contact_state_at(const ContactLaw *law, const double *x);

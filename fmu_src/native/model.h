@@ -75,4 +75,10 @@ void model_outputs(const Model *m, const double *values, const double *state, do
 /* A warning the model wants logged once per instance for these inputs (or NULL). */
 const char *model_input_warning(const Model *m, const double *values);
 
+/* The host set the inputs vr[0..nvr-1] (fmi2SetReal after initialization): the model may
+ * update its state for it (the gear pair restarts the age of its far-end inputs, which it
+ * extrapolates). Called before the outputs are recomputed. The units that keep nothing of
+ * their inputs get a no-op from the generated fmu_config.c (gearmodel.fmu_native). */
+void model_inputs_set(const Model *m, const unsigned int *vr, size_t nvr, double *state);
+
 #endif

@@ -34,15 +34,68 @@ def load_torque(x, T2, pm: PreparedModel, omega_ref=None):
     return T2 + pm.c_s * (x[..., 11] - w2) + pm.k_s * x[..., 12]
 
 
-def rhs(x, T1, T2, pm: PreparedModel, omega_ref=None) -> np.ndarray:
-    """State derivative dx/dt of the full nonlinear model (vectorised over leading axes)."""
+def far_end_values(far_ends, shape=()) -> tuple:
+    """(phi_in, w_in, phi_out, w_out) of ``far_ends`` (a sequence of four scalars or arrays, or
+    an array (..., 4); None: zeros), each broadcast to ``shape``."""
+    if far_ends is None:
+        return tuple(np.zeros(shape) for _ in range(4))
+    fe = np.asarray(far_ends, dtype=float)
+    if fe.shape[-1:] == (4,):
+        return tuple(np.broadcast_to(fe[..., i], shape) for i in range(4))
+    if fe.shape[:1] == (4,):
+        return tuple(np.broadcast_to(fe[i], shape) for i in range(4))
+    raise ValueError(f"far_ends of shape {fe.shape} must hold four values (phi_in, w_in, phi_out, w_out)")
+
+
+def far_ends_at(far_ends, tau):
+    """The far ends (N, 4) at times ``tau`` (N,) [s] after the time of ``far_ends`` = (phi_in,
+    w_in, phi_out, w_out): each angle moving at its constant speed (the far-end motion
+    :func:`gearmodel.dynamics.advance` assumes over a call)."""
+    phi_in, w_in, phi_out, w_out = (float(v) for v in far_ends)
+    tau = np.asarray(tau, dtype=float)
+    return np.stack([phi_in + w_in * tau, np.full_like(tau, w_in), phi_out + w_out * tau,
+                     np.full_like(tau, w_out)], axis=-1)
+
+
+def shaft_torque_arrays(x, pm: PreparedModel, far_ends) -> tuple:
+    """(tau_in, tau_out) [N m] along states ``x`` (..., 13) with the far ends at the same times
+    (:func:`far_end_values`): vectorised :func:`gearmodel.dynamics.shaft_torques`."""
+    x = np.asarray(x, dtype=float)
+    p = pm.params
+    phi_in, w_in, phi_out, w_out = far_end_values(far_ends, x.shape[:-1])
+    tau_in = p.k_shaft_in * (phi_in - x[..., 2]) + p.d_shaft_in * (w_in - x[..., 8])
+    tau_out = p.k_shaft_out * (x[..., 5] - phi_out) + p.d_shaft_out * (x[..., 11] - w_out)
+    return tau_in, tau_out
+
+
+def _bearing_matrices(pm: PreparedModel) -> tuple:
+    """(K_b, C_b) 6x6: the bearings alone (y and z of both gears)."""
+    p = pm.params
+    kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
+    cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
+    return (np.diag([p.k_bearing, kz, 0.0, p.k_bearing, kz, 0.0]),
+            np.diag([p.c_bearing, cz, 0.0, p.c_bearing, cz, 0.0]))
+
+
+def rhs(x, T1, T2, pm: PreparedModel, omega_ref=None, far_ends=None) -> np.ndarray:
+    """State derivative dx/dt of the full nonlinear model (vectorised over leading axes).
+
+    With shafts, ``far_ends`` (:func:`far_end_values`) are the far ends at the states' times:
+    the pinion gets + tau_in, the gear - tau_out (:func:`shaft_torque_arrays`)."""
     x = np.asarray(x, dtype=float)
     q, v = x[..., 0:6], x[..., 6:12]
     m = mesh_forces(x, pm)
     gen = -m["F"][..., None] * pm.g + m["Q_fric"]
-    gen = gen - q @ (pm.k_lin - pm.k0 * np.outer(pm.g, pm.g)).T - v @ (pm.c_lin - pm.params.c_mesh * np.outer(pm.g, pm.g)).T
-    gen[..., 2] += T1
-    gen[..., 5] -= load_torque(x, T2, pm, omega_ref)
+    if pm.params.has_shafts:
+        kb, cbm = _bearing_matrices(pm)
+        gen = gen - q @ kb.T - v @ cbm.T
+        tau_in, tau_out = shaft_torque_arrays(x, pm, far_ends)
+        gen[..., 2] += T1 + tau_in
+        gen[..., 5] -= load_torque(x, T2, pm, omega_ref) + tau_out
+    else:
+        gen = gen - q @ (pm.k_lin - pm.k0 * np.outer(pm.g, pm.g)).T - v @ (pm.c_lin - pm.params.c_mesh * np.outer(pm.g, pm.g)).T
+        gen[..., 2] += T1
+        gen[..., 5] -= load_torque(x, T2, pm, omega_ref)
     out = np.empty_like(x)
     out[..., 0:6] = v
     out[..., 6:12] = gen / pm.mass
@@ -50,9 +103,10 @@ def rhs(x, T1, T2, pm: PreparedModel, omega_ref=None) -> np.ndarray:
     return out
 
 
-def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated):
+def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated, far_ends=None):
     """dx/dt for one state (list of 13 floats); scalar version of :func:`rhs` for the
-    reference integrator (about 20x cheaper per call than the vectorised form)."""
+    reference integrator (about 20x cheaper per call than the vectorised form). ``far_ends``
+    (phi_in, w_in, phi_out, w_out) at the state's time, with shafts."""
     p = pm.params
     mu = p.mu * math.tanh(s[8] / p.friction_speed_scale)
     f, q_n, q_l1, q_l2 = mesh_scalar(pm, s, mu)[:4]  # F, mu' F fric_n, mu' F fric_l1, mu' F fric_l2
@@ -62,6 +116,10 @@ def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated):
     kb, cbr = p.k_bearing, p.c_bearing
     fnet = f - q_n  # along -n on the pinion, +n on the gear
     t2 = T2 + (pm.c_s * (s[11] - w2) + pm.k_s * s[12] if regulated else 0.0)
+    if p.has_shafts:   # T1 + tau_in on the pinion, T2 + tau_out against the gear
+        fe = (0.0, 0.0, 0.0, 0.0) if far_ends is None else far_ends
+        T1 = T1 + p.k_shaft_in * (fe[0] - s[2]) + p.d_shaft_in * (fe[1] - s[8])
+        t2 = t2 + p.k_shaft_out * (s[5] - fe[2]) + p.d_shaft_out * (s[11] - fe[3])
     m = pm.mass
     return [s[6], s[7], s[8], s[9], s[10], s[11],
             (-fnet * cb - kb * s[0] - cbr * s[6]) / m[0],
@@ -75,10 +133,12 @@ def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated):
 
 # ---------------------------------------------------------------------------- reference
 def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
-                       rtol=1e-10, atol=None, method="DOP853"):
+                       rtol=1e-10, atol=None, method="DOP853", far_ends=None):
     """Reference trajectory by ``scipy.integrate.solve_ivp`` (adaptive, tight tolerance).
 
-    Same model as :func:`advance` (vectorised :func:`rhs`); T1, T2 constant [N m].
+    Same model as :func:`advance` (scalar :func:`_rhs_scalar`); T1, T2 constant [N m]; with
+    shafts the far ends ``far_ends`` = (phi_in, w_in, phi_out, w_out) at t_eval[0], moving at
+    constant speed (as over one call of advance; None: zeros).
     ``atol`` defaults to per-state scales (1e-13 m, 1e-12 rad, 1e-9 m/s, 1e-8 rad/s).
     The step is limited to one interval of the computed table grid at the nominal speed
     so that the kinks of the piecewise-linear k_e(phase) are not stepped over blindly (a
@@ -96,8 +156,18 @@ def reference_solution(x0, t_eval, T1, T2, table, params=None, omega_ref=None,
     regulated = omega_ref is not None
     w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
     T1, T2 = float(T1), float(T2)
-    sol = solve_ivp(lambda t, x: _rhs_scalar(pm, x.tolist(), T1, T2, w2, regulated),
-                    (t_eval[0], t_eval[-1]), np.asarray(x0, dtype=float), method=method,
+    if pm.params.has_shafts:
+        t0 = float(t_eval[0])
+        phi_in, w_in, phi_out, w_out = (0.0,) * 4 if far_ends is None else (float(v) for v in far_ends)
+
+        def f(t, x):
+            tau = t - t0
+            return _rhs_scalar(pm, x.tolist(), T1, T2, w2, regulated,
+                               (phi_in + w_in * tau, w_in, phi_out + w_out * tau, w_out))
+    else:
+        def f(t, x):
+            return _rhs_scalar(pm, x.tolist(), T1, T2, w2, regulated)
+    sol = solve_ivp(f, (t_eval[0], t_eval[-1]), np.asarray(x0, dtype=float), method=method,
                     t_eval=t_eval, rtol=rtol, atol=atol, max_step=max_step)
     if not sol.success:
         raise RuntimeError(f"reference integration failed: {sol.message}")
@@ -256,14 +326,15 @@ def linear_matrices(pm: PreparedModel, k_mesh: float | None = None) -> tuple:
     k_e = ``k_mesh`` (default the mean k0), contact maintained, friction factors fixed
     at their means and the load torque prescribed (no speed loop). The friction force
     mu F w with F = k delta + c_m delta_dot adds the non-symmetric terms
-    -mu w (k g^T) to K and -mu w (c_m g^T) to C (see the module docstring).
+    -mu w (k g^T) to K and -mu w (c_m g^T) to C (see the module docstring). The shafts'
+    springs and dampers (far ends held) are on the theta1 and theta2 diagonal entries.
     """
     k = pm.k0 if k_mesh is None else float(k_mesh)
     p = pm.params
     kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
     cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
-    kb = np.diag([p.k_bearing, kz, 0.0, p.k_bearing, kz, 0.0])
-    cbm = np.diag([p.c_bearing, cz, 0.0, p.c_bearing, cz, 0.0])
+    kb = np.diag([p.k_bearing, kz, p.k_shaft_in, p.k_bearing, kz, p.k_shaft_out])   # bearings and shafts
+    cbm = np.diag([p.c_bearing, cz, p.d_shaft_in, p.c_bearing, cz, p.d_shaft_out])
     w = (np.mean(pm.fn_row) * pm.w_n + np.mean(pm.fl1_row) * np.array([0, 0, -1.0, 0, 0, 0])
          + np.mean(pm.fl2_row) * np.array([0, 0, 0, 0, 0, 1.0]))
     g = pm.g
@@ -329,7 +400,7 @@ def _spring_deflections(pm: PreparedModel, d, e0, e0_coast) -> tuple:
     return np.maximum(d - e0, 0.0), np.minimum((d - e0) + (pm.j_bn + e0 + e0_coast), 0.0)
 
 
-def energy_powers(x, T1, T2_load, pm: PreparedModel) -> dict:
+def energy_powers(x, T1, T2_load, pm: PreparedModel, far_ends=None) -> dict:
     """Energies [J] and powers [W] along states ``x`` (N, 13), for the energy balance
 
         d/dt (E_kin + V) = P_in - P_out - P_bearing - P_mesh_damping - P_friction + P_param
@@ -347,6 +418,13 @@ def energy_powers(x, T1, T2_load, pm: PreparedModel) -> dict:
     in any model with F = k(t) d (the stiffness changes with the pinion angle, and that
     change does work on the spring); it is booked explicitly here. ``T1``, ``T2_load``
     scalars or arrays (N,).
+
+    With shafts (``far_ends`` (N, 4) at the states' times, :func:`far_end_values`) the balance
+    gains the shafts' strain energy V_shaft = 1/2 k_shaft_in (phi_in - theta1)^2 + 1/2 k_shaft_out
+    (theta2 - phi_out)^2 (in E_total), their dampers' loss P_shaft_damping = d_shaft_in (w_in -
+    theta1_dot)^2 + d_shaft_out (theta2_dot - w_out)^2 and the far ends' powers P_far_in =
+    tau_in w_in (in) and P_far_out = tau_out w_out (out): from tau_in theta1_dot = tau_in w_in -
+    d/dt(1/2 k_in (phi_in - theta1)^2) - d_in (w_in - theta1_dot)^2, likewise for the output shaft.
     """
     x = np.asarray(x, dtype=float)
     q, v = x[:, 0:6], x[:, 6:12]
@@ -365,8 +443,16 @@ def energy_powers(x, T1, T2_load, pm: PreparedModel) -> dict:
     ekin = 0.5 * np.sum(pm.mass * v ** 2, axis=1)
     vb = 0.5 * p.k_bearing * (q[:, 0] ** 2 + q[:, 3] ** 2) + 0.5 * kz * (q[:, 1] ** 2 + q[:, 4] ** 2)
     vm = 0.5 * kd * ud ** 2 + 0.5 * kc * uc ** 2
+    shafts = {}
+    if p.has_shafts:
+        phi_in, w_in, phi_out, w_out = far_end_values(far_ends, x.shape[:-1])
+        tau_in, tau_out = shaft_torque_arrays(x, pm, far_ends)
+        shafts = {"V_shaft": 0.5 * p.k_shaft_in * (phi_in - q[:, 2]) ** 2 + 0.5 * p.k_shaft_out * (q[:, 5] - phi_out) ** 2,
+                  "P_shaft_damping": p.d_shaft_in * (w_in - v[:, 2]) ** 2 + p.d_shaft_out * (v[:, 5] - w_out) ** 2,
+                  "P_far_in": tau_in * w_in, "P_far_out": tau_out * w_out}
     return {
-        "E_kin": ekin, "V_bearing": vb, "V_mesh": vm, "E_total": ekin + vb + vm,
+        "E_kin": ekin, "V_bearing": vb, "V_mesh": vm,
+        "E_total": ekin + vb + vm + shafts["V_shaft"] if shafts else ekin + vb + vm, **shafts,
         "P_in": np.asarray(T1) * v[:, 2],
         "P_out": np.asarray(T2_load) * v[:, 5],
         "P_bearing": p.c_bearing * (v[:, 0] ** 2 + v[:, 3] ** 2) + cz * (v[:, 1] ** 2 + v[:, 4] ** 2),
@@ -387,7 +473,7 @@ def _integrate(y, t):
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
-def energy_balance(t, x, T1, T2_load, pm: PreparedModel) -> dict:
+def energy_balance(t, x, T1, T2_load, pm: PreparedModel, far_ends=None) -> dict:
     """Integrated energy balance over a recorded run (t (N,), x (N, 13)) [J].
 
     Returns W_in, W_out, dE (change of kinetic + elastic energy), W_bearing,
@@ -395,9 +481,13 @@ def energy_balance(t, x, T1, T2_load, pm: PreparedModel) -> dict:
     W_friction, ``residual`` = W_in - W_out + W_param - dE - dissipation and
     ``residual_without_param`` (the balance with the stiffness-variation work omitted),
     plus the relative residuals (divided by the dissipation).
+
+    With shafts (``far_ends`` (N, 4), the far ends at the times ``t``; :func:`far_ends_at`)
+    also W_far_in, W_far_out (the far ends' work, in W_in and W_out) and W_shaft_damping (in
+    the dissipation); dE includes the shafts' strain energy (:func:`energy_powers`).
     """
     t = np.asarray(t, dtype=float)
-    pw = energy_powers(x, T1, T2_load, pm)
+    pw = energy_powers(x, T1, T2_load, pm, far_ends)
     if np.ndim(T1) == 0:  # constant torque: exact input work
         w_in = float(T1) * float(x[-1, 2] - x[0, 2])
     else:
@@ -409,6 +499,11 @@ def energy_balance(t, x, T1, T2_load, pm: PreparedModel) -> dict:
     out = {"W_in": w_in, "W_out": w_out, "dE": float(pw["E_total"][-1] - pw["E_total"][0])}
     for k in ("bearing", "mesh_damping", "friction"):
         out["W_" + k] = _integrate(pw["P_" + k], t)
+    if pm.params.has_shafts:
+        out["W_far_in"], out["W_far_out"] = _integrate(pw["P_far_in"], t), _integrate(pw["P_far_out"], t)
+        out["W_shaft_damping"] = _integrate(pw["P_shaft_damping"], t)
+        w_in, w_out = w_in + out["W_far_in"], w_out + out["W_far_out"]
+        out["W_in"], out["W_out"] = w_in, w_out
     # stiffness/error work as Stieltjes sums int 1/2 d+^2 dk - int F de (trapezoidal in the
     # integrand, exact increments of k and e): k_e has a slope jump at every table point,
     # which a quadrature of 1/2 k_dot d+^2 in time would straddle.
@@ -422,6 +517,8 @@ def energy_balance(t, x, T1, T2_load, pm: PreparedModel) -> dict:
                            - np.sum(0.5 * (fd[1:] + fd[:-1]) * np.diff(m["e0"]))
                            + np.sum(0.5 * (fc[1:] + fc[:-1]) * np.diff(m["e0_coast"])))
     diss = out["W_bearing"] + out["W_mesh_damping"] + out["W_friction"]
+    if pm.params.has_shafts:
+        diss += out["W_shaft_damping"]
     out["dissipation"] = diss
     out["residual"] = w_in - w_out + out["W_param"] - out["dE"] - diss
     out["residual_without_param"] = w_in - w_out - out["dE"] - diss

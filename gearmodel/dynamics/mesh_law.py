@@ -326,7 +326,7 @@ def mesh_forces(x, pm: PreparedModel) -> dict:
     return _mesh_arrays(x, pm)[0]
 
 
-def mesh_outputs(x, table, params: DynamicParameters | None = None) -> dict:
+def mesh_outputs(x, table, params: DynamicParameters | None = None, far_ends=None) -> dict:
     """Mesh outputs at state(s) ``x``: at least ``F_mesh`` [N] (signed: < 0 on the coast flank),
     ``dte`` [m], ``k_mesh`` [N/m], ``contact_state`` (1 drive, 0 free, -1 coast).
 
@@ -338,6 +338,11 @@ def mesh_outputs(x, table, params: DynamicParameters | None = None) -> dict:
     mu' F (fric_l1 theta1_dot - fric_l2 theta2_dot - fric_n (cb (y1_dot - y2_dot)
     + sb (z1_dot - z2_dot))); its rotational part is Sigma mu N_i |v_s,i| >= 0), ``e`` [m].
     mu' = mu tanh(theta1_dot / friction_speed_scale) carries the direction of sliding.
+
+    With ``far_ends`` (the shafts' far ends (phi_in, w_in, phi_out, w_out) at the states' times:
+    four scalars or arrays, or an array (..., 4)) also the shaft torques ``tau_in`` (on the
+    pinion) and ``tau_out`` (the gear's on the load) [N m] of :func:`gearmodel.dynamics.shaft_torques`
+    (0 for an absent shaft).
     """
     from .propagator import as_prepared  # here: the propagator module imports this one
 
@@ -345,7 +350,14 @@ def mesh_outputs(x, table, params: DynamicParameters | None = None) -> dict:
     x = np.asarray(x, dtype=float)
     m, (qn, q1, q2) = _mesh_arrays(x, pm)
     f = m["F"]
-    return {
+    shafts = {}
+    if far_ends is not None:
+        fe = np.asarray(far_ends, dtype=float)
+        fe = fe if fe.shape[-1:] == (4,) else np.moveaxis(fe, 0, -1)
+        p = pm.params
+        shafts = {"tau_in": p.k_shaft_in * (fe[..., 0] - x[..., 2]) + p.d_shaft_in * (fe[..., 1] - x[..., 8]),
+                  "tau_out": p.k_shaft_out * (x[..., 5] - fe[..., 2]) + p.d_shaft_out * (x[..., 11] - fe[..., 3])}
+    return {**shafts,
         "F_mesh": f, "dte": m["delta"], "k_mesh": m["k_mesh"], "phase": m["phase"], "e": m["e"],
         "contact_state": m["contact_state"],
         "F_y": f * pm.cb, "F_z": f * pm.sb,

@@ -8,6 +8,7 @@ References
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -68,6 +69,10 @@ PARAMETER_RANGES = {
     "speed_bandwidth": (0.0, 1e3, True, True, "Hz", False),
     "speed_damping_ratio": (0.0, 10.0, True, False, "", False),
     "friction_speed_scale": (0.0, 1e3, True, False, "rad/s", False),
+    "k_shaft_in": (0.0, 1e10, False, True, "N m/rad", False),
+    "d_shaft_in": (0.0, 1e8, False, True, "N m s/rad", False),
+    "k_shaft_out": (0.0, 1e10, False, True, "N m/rad", False),
+    "d_shaft_out": (0.0, 1e8, False, True, "N m s/rad", False),
 }
 
 
@@ -137,6 +142,16 @@ class DynamicParameters:
         (a regularised sign, as in Vaishya & Singh 2001 [6]): sigma = 1 in forward running
         (tanh(31.56 / 0.01) = 1 exactly in double precision), -1 when the pinion runs
         backward, and friction vanishes at standstill instead of chattering.
+    k_shaft_in, d_shaft_in : float
+        Torsional stiffness [N m/rad], in [0, 1e10), and damping [N m s/rad], in [0, 1e8), of
+        the input shaft between its far end (angle phi_in, speed w_in: the ``far_ends`` of
+        :func:`gearmodel.dynamics.advance`) and the pinion: the torque tau_in = k_shaft_in
+        (phi_in - theta1) + d_shaft_in (w_in - theta1_dot) drives the pinion, in addition to
+        T1. Default 0: no shaft (today's model, bit-identical).
+    k_shaft_out, d_shaft_out : float
+        The same for the output shaft between the gear and its far end (phi_out, w_out):
+        tau_out = k_shaft_out (theta2 - phi_out) + d_shaft_out (theta2_dot - w_out) brakes
+        the gear (the torque it delivers to the load), in addition to T2. Default 0: no shaft.
     """
 
     m1: float = PAPER_MASS
@@ -158,13 +173,22 @@ class DynamicParameters:
     speed_bandwidth: float = 5.0
     speed_damping_ratio: float = 1.0
     friction_speed_scale: float = 0.01
+    k_shaft_in: float = 0.0
+    d_shaft_in: float = 0.0
+    k_shaft_out: float = 0.0
+    d_shaft_out: float = 0.0
 
     def __post_init__(self) -> None:
         check_fields(self, ("m1", "m2", "J1", "J2", "c_mesh", "c_bearing", "k_bearing", "c_bearing_z", "k_bearing_z",
                             "mu", "error_amplitude", "error_phase"))
         check_flag("contact_loss", self.contact_loss)
         check_fields(self, ("backlash", "T1", "omega1", "speed_bandwidth", "friction_speed_scale",
-                            "speed_damping_ratio"))
+                            "speed_damping_ratio", "k_shaft_in", "d_shaft_in", "k_shaft_out", "d_shaft_out"))
+
+    @property
+    def has_shafts(self) -> bool:
+        """True if either shaft has a stiffness or a damping (then the far ends act)."""
+        return bool(self.k_shaft_in or self.d_shaft_in or self.k_shaft_out or self.d_shaft_out)
 
     @classmethod
     def from_gear(cls, gear, **kwargs) -> "DynamicParameters":
@@ -189,6 +213,21 @@ class DynamicParameters:
         d = self.to_dict()
         d.update(changes)
         return DynamicParameters(**d)
+
+
+def far_end_tuple(far_ends) -> tuple:
+    """The shafts' far ends (phi_in [rad], w_in [rad/s], phi_out [rad], w_out [rad/s]) as four
+    floats (None: zeros); ValueError naming far_ends unless four finite real numbers."""
+    if far_ends is None:
+        return (0.0, 0.0, 0.0, 0.0)
+    try:
+        fe = tuple(float(v) for v in far_ends)
+    except (TypeError, ValueError):
+        fe = ()
+    if isinstance(far_ends, (str, bytes)) or len(fe) != 4 or not all(map(math.isfinite, fe)):
+        raise ValueError(f"far_ends={far_ends!r} must be four finite numbers (phi_in [rad], w_in [rad/s], "
+                         "phi_out [rad], w_out [rad/s])")
+    return fe
 
 
 def resolve_inertias(params: DynamicParameters, table: MeshTable) -> tuple:

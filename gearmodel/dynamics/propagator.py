@@ -74,6 +74,16 @@ class Propagator:
     with x_0 to the same outputs for x_0. ``h2``, ``h31``, ``h32`` (16 floats each,
     row-major 4x4) are the stages' responses to the varying inputs, which are not known
     when the matrix is applied: C a21 (on u_n), C a31 (on u_n), C a32 (on u_2).
+
+    With shafts (:attr:`DynamicParameters.has_shafts`) the constant inputs T1, T2 become the
+    affine T_eff(t) = c + b (t - t_k) of the far ends (:func:`gearmodel.dynamics.advance`), and
+    ``g1_s2`` = (h/3) phi_2(A h/3) B is formed too, for the exact affine forcing of stage 2
+    (None without shafts: the shaftless matrices are formed as before, bit-identical).
+    ``slope_step`` and ``slope_init`` (N_OUT x 3) are then the responses of ``step`` and
+    ``init`` to the slope b of the constant inputs: x_{n+1} gains h g1_c b, the copied inputs
+    h b (c_{k+1} = c_k + h b), the next step's stages C (phi_s2 h g1_c b + g0_s2,c h b +
+    (h/3) g1_s2,c b) and C (phi_s3 h g1_c b + g0_s3,c h b + (2h/3) g1_s3,c b); ``init``'s
+    stages gain C (h/3) g1_s2,c b and C (2h/3) g1_s3,c b.
     """
 
     h: float
@@ -92,6 +102,9 @@ class Propagator:
     h2: tuple = field(repr=False, default=())
     h31: tuple = field(repr=False, default=())
     h32: tuple = field(repr=False, default=())
+    g1_s2: np.ndarray | None = field(repr=False, default=None)
+    slope_step: np.ndarray | None = field(repr=False, default=None)
+    slope_init: np.ndarray | None = field(repr=False, default=None)
 
 
 #: Depth of the dyadic ladder of sub-step fractions h/2^l (l = 0 .. LADDER_LEVELS) on which the
@@ -221,8 +234,8 @@ class PreparedModel(PhaseTableLookups):
         p, g = self.params, np.outer(self.g, self.g)
         kz = p.k_bearing if p.k_bearing_z is None else p.k_bearing_z
         cz = p.c_bearing if p.c_bearing_z is None else p.c_bearing_z
-        return (np.diag([p.k_bearing, kz, 0.0, p.k_bearing, kz, 0.0]) + k0 * g,
-                np.diag([p.c_bearing, cz, 0.0, p.c_bearing, cz, 0.0]) + cm * g)
+        return (np.diag([p.k_bearing, kz, p.k_shaft_in, p.k_bearing, kz, p.k_shaft_out]) + k0 * g,
+                np.diag([p.c_bearing, cz, p.d_shaft_in, p.c_bearing, cz, p.d_shaft_out]) + cm * g)
 
     # ------------------------------------------------------------ lookups (vectorised)
     def error(self, phase):
@@ -261,7 +274,8 @@ def prepare(table: MeshTable, params: DynamicParameters = DynamicParameters()) -
 
     * The table rows at ``params.mu`` (linear interpolation in mu, [1]).
     * The linear part: mass matrix, bearing stiffness/damping plus the mean mesh
-      stiffness k0 g g^T and the mesh damping c_m g g^T.
+      stiffness k0 g g^T and the mesh damping c_m g g^T, plus the shafts' k_shaft_in,
+      d_shaft_in on theta1 and k_shaft_out, d_shaft_out on theta2.
     * The internal step limit h_max = min(two table intervals at omega1, 1 / (2 pi f_max)),
       see :func:`internal_step`.
     """
@@ -300,8 +314,11 @@ def prepare(table: MeshTable, params: DynamicParameters = DynamicParameters()) -
     mass = np.array([params.m1, params.m1, j1, params.m2, params.m2, j2])
     kz = params.k_bearing if params.k_bearing_z is None else params.k_bearing_z
     cz = params.c_bearing if params.c_bearing_z is None else params.c_bearing_z
-    k_lin = np.diag([params.k_bearing, kz, 0.0, params.k_bearing, kz, 0.0]) + k0 * np.outer(g, g)
-    c_lin = np.diag([params.c_bearing, cz, 0.0, params.c_bearing, cz, 0.0]) + params.c_mesh * np.outer(g, g)
+    # the shafts' torsional springs and dampers on theta1, theta2 (0 without shafts: the same bits)
+    k_lin = (np.diag([params.k_bearing, kz, params.k_shaft_in, params.k_bearing, kz, params.k_shaft_out])
+             + k0 * np.outer(g, g))
+    c_lin = (np.diag([params.c_bearing, cz, params.d_shaft_in, params.c_bearing, cz, params.d_shaft_out])
+             + params.c_mesh * np.outer(g, g))
     j_eq = j2 + j1 * (rb2 / rb1) ** 2
     wc = 2.0 * math.pi * params.speed_bandwidth
     k_s, c_s = j_eq * wc ** 2, 2.0 * params.speed_damping_ratio * j_eq * wc
@@ -404,16 +421,25 @@ def _make_propagator(pm: PreparedModel, h: float, regulated: bool, state: int = 
     sx = dsc[:, None] / dsc[None, :]               # undo the state scaling: D Phi' D^-1
     su = dsc[:, None] / ssc[None, :]               # and the input scaling: D G' S^-1
     e, e0, e1 = phi_blocks(a_s, b_s, h, 2)
-    e2, e20 = phi_blocks(a_s, b_s, h / 3.0, 1)
     e3, e30, e31 = phi_blocks(a_s, b_s, 2.0 * h / 3.0, 2)
     phi, g0, g1 = e * sx, e0 * su, e1 * su
-    phi_s2, g0_s2 = e2 * sx, e20 * su
     phi_s3, g0_s3, g1_s3 = e3 * sx, e30 * su, e31 * su
+    g1_s2 = slope_step = slope_init = None
+    if pm.params.has_shafts:   # the exact affine far-end forcing needs phi_2 at h/3 too
+        e2, e20, e21 = phi_blocks(a_s, b_s, h / 3.0, 2)
+        g1_s2 = e21 * su
+    else:                      # as without shafts ever: the same bits
+        e2, e20 = phi_blocks(a_s, b_s, h / 3.0, 1)
+    phi_s2, g0_s2 = e2 * sx, e20 * su
     step, init, h2, h31, h32 = _fused_step(pm, phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3)
-    for arr in (phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3, step, init):
-        arr.flags.writeable = False
+    if g1_s2 is not None:
+        slope_step, slope_init = _slope_responses(pm, h, g1, phi_s2, g0_s2, g1_s2, phi_s3, g0_s3, g1_s3)
+    for arr in (phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1_s3, step, init, g1_s2, slope_step, slope_init):
+        if arr is not None:
+            arr.flags.writeable = False
     return Propagator(h=h, regulated=regulated, state=state, phi=phi, g0=g0, g1=g1, phi_s2=phi_s2, g0_s2=g0_s2,
-                      phi_s3=phi_s3, g0_s3=g0_s3, g1_s3=g1_s3, step=step, init=init, h2=h2, h31=h31, h32=h32)
+                      phi_s3=phi_s3, g0_s3=g0_s3, g1_s3=g1_s3, step=step, init=init, h2=h2, h31=h31, h32=h32,
+                      g1_s2=g1_s2, slope_step=slope_step, slope_init=slope_init)
 
 
 def _output_matrix(pm: PreparedModel) -> np.ndarray:
@@ -470,6 +496,29 @@ def _fused_step(pm: PreparedModel, phi, g0, g1, phi_s2, g0_s2, phi_s3, g0_s3, g1
     ident[:, :n] = np.eye(n)
     flat = lambda m: tuple(float(v) for v in (c @ m[:, :4]).ravel())  # noqa: E731
     return (outputs(r), outputs(ident), flat(g0_s2), flat(g0_s3 - 2.0 * g1_s3), flat(2.0 * g1_s3))
+
+
+def _slope_responses(pm: PreparedModel, h, g1, phi_s2, g0_s2, g1_s2, phi_s3, g0_s3, g1_s3):
+    """(slope_step, slope_init) of :class:`Propagator` (N_OUT x 3 each): the responses of the
+    fused step and of its initial outputs to the slope b [N m/s] of the constant inputs.
+
+    An input a + b tau over a step sigma contributes g0_c a + sigma g1_c b (the exact integral,
+    g1 = sigma phi_2(A sigma) B; the augmented linear system of the far ends, docs/theory-dynamics.md
+    "Shafts carried by the gear pair"), at every stage (sigma = h/3, 2h/3) and at the end (h).
+    """
+    n = N_STATE
+    c = _output_matrix(pm)
+    r = h * g1[:, 4:]                                  # x_{n+1}: h g1_c b
+    step = np.zeros((N_OUT, 3))
+    step[:n] = r
+    step[B_C:N_BUF] = h * np.eye(3)                    # the next step's inputs c_k + h b
+    step[B_Y:B_S2] = c @ r
+    step[B_S2:B_S3] = c @ (phi_s2 @ r + h * g0_s2[:, 4:] + (h / 3.0) * g1_s2[:, 4:])
+    step[B_S3:] = c @ (phi_s3 @ r + h * g0_s3[:, 4:] + (2.0 * h / 3.0) * g1_s3[:, 4:])
+    init = np.zeros((N_OUT, 3))
+    init[B_S2:B_S3] = c @ ((h / 3.0) * g1_s2[:, 4:])
+    init[B_S3:] = c @ ((2.0 * h / 3.0) * g1_s3[:, 4:])
+    return step, init
 
 
 def as_prepared(table, params) -> PreparedModel:

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 
-from .parameters import N_STATE
+from .parameters import N_STATE, far_end_tuple
 from .propagator import PreparedModel, as_prepared
 
 
@@ -56,7 +56,38 @@ def mean_load_torque(pm: PreparedModel, T1: float) -> float:
     return float(np.mean(f * (pm.rb2 * pm.cb + mu * pm.interp(rows[1], ph))))
 
 
-def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0) -> np.ndarray:
+def shaft_input_torque(pm: PreparedModel, T1: float, omega1: float, theta1: float, far_ends) -> float:
+    """The total pinion torque T1 + k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - omega1)
+    [N m] of the static equilibrium: the input shaft twisted by its far end ``far_ends`` =
+    (phi_in, w_in, phi_out, w_out) (None: zeros) against the pinion at ``theta1``, ``omega1``;
+    T1 itself without shafts."""
+    p = pm.params
+    if not p.has_shafts:
+        return T1
+    fe = far_end_tuple(far_ends)
+    return T1 + p.k_shaft_in * (fe[0] - theta1) + p.d_shaft_in * (fe[1] - omega1)
+
+
+def shaft_torques(x, model, far_ends) -> tuple:
+    """(tau_in, tau_out) [N m] at state ``x`` (13,) with the shafts' far ends ``far_ends`` =
+    (phi_in, w_in, phi_out, w_out) at the same time::
+
+        tau_in  = k_shaft_in  (phi_in - theta1) + d_shaft_in  (w_in - theta1_dot)    (drives the pinion)
+        tau_out = k_shaft_out (theta2 - phi_out) + d_shaft_out (theta2_dot - w_out)  (the gear drives the load)
+
+    ``model`` a PreparedModel (or DynamicParameters). 0.0 for a shaft without stiffness and damping
+    (then its far end is not read)."""
+    p = getattr(model, "params", model)
+    s = x.tolist() if isinstance(x, np.ndarray) else list(x)
+    tau_in = tau_out = 0.0
+    if p.k_shaft_in or p.d_shaft_in:
+        tau_in = p.k_shaft_in * (float(far_ends[0]) - s[2]) + p.d_shaft_in * (float(far_ends[1]) - s[8])
+    if p.k_shaft_out or p.d_shaft_out:
+        tau_out = p.k_shaft_out * (s[5] - float(far_ends[2])) + p.d_shaft_out * (s[11] - float(far_ends[3]))
+    return tau_in, tau_out
+
+
+def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0, far_ends=None) -> np.ndarray:
     """State x0 (13,) of quasi-static equilibrium at pinion angle ``theta1`` [rad].
 
     Rigid-body rotation at omega1 [rad/s] (any sign; theta2_dot = omega1 r_b1/r_b2),
@@ -68,6 +99,12 @@ def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0) -> 
     flank's e_0,c subtracts (the law's F = k_e (d - e_0), k_c (d + j_bn + e_0,c);
     :mod:`gearmodel.dynamics.mesh_law`). theta2 follows from delta. The integrator state xi is 0.
     Defaults: T1, omega1 from params.
+
+    Shafts (``params.has_shafts``): the pinion's torque is the total
+    T1 + k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - omega1) of the input shaft twisted
+    by its far end ``far_ends`` = (phi_in, w_in, phi_out, w_out) at the start (None: zeros;
+    :func:`shaft_input_torque`); the gear side is as without shafts (a consistent start has
+    phi_out = theta2 - T2 / k_shaft_out, w_out = the gear's speed: the host's choice).
     """
     pm = as_prepared(table, params)
     p = pm.params
@@ -77,6 +114,12 @@ def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0) -> 
         raise ValueError(f"T1={T1!r} N m is outside the allowed range (-1e+07, 1e+07) N m")
     if not math.isfinite(omega1) or abs(omega1) >= 1e5:
         raise ValueError(f"omega1={omega1!r} rad/s is outside the allowed range (-100000, 100000) rad/s")
+    if p.has_shafts:   # the input shaft's twist adds to T1 (the same range, naming the total)
+        T1 = shaft_input_torque(pm, T1, omega1, theta1, far_ends)
+        if not math.isfinite(T1) or abs(T1) >= 1e7:
+            raise ValueError(f"T1 + k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - omega1)={T1!r} N m (the "
+                             "total pinion torque with the input shaft) is outside the allowed range "
+                             "(-1e+07, 1e+07) N m")
     sigma = math.tanh(omega1 / p.friction_speed_scale)  # no friction at standstill
     ph, k, fn, _, _, e0 = _flank_rows(pm, theta1, T1)
     f = quasi_static_load(pm, theta1, T1, sigma)["F"]

@@ -58,7 +58,7 @@ import math
 import numpy as np
 
 from .mesh_law import COAST, DRIVE, FREE, mesh_law_scalar
-from .parameters import N_STATE
+from .parameters import N_STATE, far_end_tuple
 from .propagator import B_C, LADDER_LEVELS, N_BUF, N_OUT, PreparedModel, _output_matrix, as_prepared
 
 #: The most internal sub-steps one call of :func:`advance` takes (under a second of CPython
@@ -112,10 +112,12 @@ def _zone(f, contact_loss):
     return DRIVE if f > 0.0 else (COAST if f < 0.0 else FREE)
 
 
-def _piece_function(pm: PreparedModel, c):
-    """piece(prop, x) -> (x_end, changed, zone_end): one ExpRK3 step of Propagator ``prop``
-    (its contact state's linear part) from the full state x (13,), constant inputs c (3,);
-    changed: the contact state at stage 2, stage 3 or the end differs from prop.state."""
+def _piece_function(pm: PreparedModel, c, slope=None):
+    """piece(prop, x, c_start=None) -> (x_end, changed, zone_end): one ExpRK3 step of Propagator
+    ``prop`` (its contact state's linear part) from the full state x (13,), constant inputs c (3,)
+    (or ``c_start``); changed: the contact state at stage 2, stage 3 or the end differs from
+    prop.state. With ``slope`` b (3,; shafts) the constant inputs are c_start + b tau over the
+    piece, integrated exactly: sigma g1_c b at every stage sigma (:class:`Propagator`)."""
     inputs, cmat, cl = pm.mesh_inputs(), _output_matrix(pm), pm.params.contact_loss
     c = np.asarray(c, dtype=float)
 
@@ -124,33 +126,46 @@ def _piece_function(pm: PreparedModel, c):
         r0, r1, r2, r3, f = inputs(y[0], y[1], y[2], y[3], st)
         return np.array((r0, r1, r2, r3)), _zone(f, cl)
 
-    def piece(prop, x):
+    def piece(prop, x, c_start=None):
         st = prop.state
+        cc = c if c_start is None else c_start
         un, _ = u_at(x, st)
-        x2 = prop.phi_s2 @ x + prop.g0_s2[:, :4] @ un + prop.g0_s2[:, 4:] @ c
+        x2 = prop.phi_s2 @ x + prop.g0_s2[:, :4] @ un + prop.g0_s2[:, 4:] @ cc
+        if slope is not None:
+            x2 = x2 + (prop.h / 3.0) * (prop.g1_s2[:, 4:] @ slope)
         u2, z2 = u_at(x2, st)
         x3 = (prop.phi_s3 @ x + (prop.g0_s3[:, :4] - 2.0 * prop.g1_s3[:, :4]) @ un
-              + 2.0 * prop.g1_s3[:, :4] @ u2 + prop.g0_s3[:, 4:] @ c)
+              + 2.0 * prop.g1_s3[:, :4] @ u2 + prop.g0_s3[:, 4:] @ cc)
+        if slope is not None:
+            x3 = x3 + (2.0 * prop.h / 3.0) * (prop.g1_s3[:, 4:] @ slope)
         u3, z3 = u_at(x3, st)
         x1 = (prop.phi @ x + (prop.g0[:, :4] - 1.5 * prop.g1[:, :4]) @ un + 1.5 * prop.g1[:, :4] @ u3
-              + prop.g0[:, 4:] @ c)
+              + prop.g0[:, 4:] @ cc)
+        if slope is not None:
+            x1 = x1 + prop.h * (prop.g1[:, 4:] @ slope)
         _, z1 = u_at(x1, st)
         return x1, (z2 != st or z3 != st or z1 != st), z1
     return piece
 
 
-def _located_substep(pm: PreparedModel, ladder: dict, x, c, stats=None):
+def _located_substep(pm: PreparedModel, ladder: dict, x, c, stats=None, slope=None):
     """One internal sub-step h from the full state x with the contact changes located on the
-    dyadic ladder (module docstring). ``ladder`` = {state: (Propagator of h/2^l, l = 0..L)}.
+    dyadic ladder (module docstring). ``ladder`` = {state: (Propagator of h/2^l, l = 0..L)};
+    ``c`` the constant inputs at the sub-step's start and ``slope`` (shafts) their rate b: a
+    piece starting at tau0 within the sub-step uses c + b tau0 and integrates the slope exactly.
     Returns the new state (13,)."""
-    piece = _piece_function(pm, c)
+    piece = _piece_function(pm, c, slope)
     inputs, cmat, cl = pm.mesh_inputs(), _output_matrix(pm), pm.params.contact_loss
     y = cmat @ x
     state = _zone(inputs(y[0], y[1], y[2], y[3], DRIVE)[4], cl)
     total = 1 << LADDER_LEVELS
     pos, lev, events, trials = 0, 0, 0, 0
+    h = ladder[state][0].h
+    if slope is not None:
+        c = np.asarray(c, dtype=float)
     while pos < total:
-        x_new, changed, zone = piece(ladder[state][lev], x)
+        c_start = None if slope is None else c + (pos * h / total) * slope
+        x_new, changed, zone = piece(ladder[state][lev], x, c_start)
         trials += 1
         if changed and lev < LADDER_LEVELS and events < MAX_EVENTS and trials < MAX_TRIALS:
             lev += 1                                   # bisect: the state changes within this piece
@@ -167,12 +182,50 @@ def _located_substep(pm: PreparedModel, ladder: dict, x, c, stats=None):
     return x
 
 
-def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None, stats=None):
+def far_end_forcing(pm: PreparedModel, T1, T2, far_ends):
+    """(c0, b): the constant inputs (T1_eff, T2_eff) [N m] of the exponential integrator at the
+    start of a call and their slope [N m/s] for shafts with far ends ``far_ends`` = (phi_in [rad],
+    w_in [rad/s], phi_out, w_out) at that time, moving at constant speed over the call::
+
+        T1_eff(tau) = T1 + k_shaft_in (phi_in + w_in tau) + d_shaft_in w_in
+        T2_eff(tau) = T2 - k_shaft_out (phi_out + w_out tau) - d_shaft_out w_out
+
+    (the shafts' torques less their parts on theta1, theta2, which the linear part carries;
+    docs/theory-dynamics.md, "Shafts carried by the gear pair"). ``far_ends`` None: zeros.
+    ValueError naming far_ends unless four finite numbers."""
+    p = pm.params
+    phi_in, w_in, phi_out, w_out = far_end_tuple(far_ends)
+    c0 = (float(T1) + p.k_shaft_in * phi_in + p.d_shaft_in * w_in,
+          float(T2) - p.k_shaft_out * phi_out - p.d_shaft_out * w_out)
+    return c0, (p.k_shaft_in * w_in, -p.k_shaft_out * w_out)
+
+
+def _extended(matrix, slope_response, b):
+    """(N_OUT + 1) x (N_OUT + 1): ``matrix`` (N_OUT x N_BUF) on the whole buffer, its response to
+    the constant inputs' slope ``b`` in the last column (on the buffer's constant 1) and that 1
+    copied: one product per sub-step carries the shafts' exact affine forcing."""
+    ext = np.zeros((N_OUT + 1, N_OUT + 1))
+    ext[:N_OUT, :N_BUF] = matrix
+    ext[:N_OUT, N_OUT] = slope_response @ b
+    ext[N_OUT, N_OUT] = 1.0
+    return ext
+
+
+def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None, stats=None, far_ends=None):
     """Integrate the model from state ``x`` at time ``t`` over one interval ``dt`` [s].
 
     Torques T1 (input, on the pinion) and T2 (load, on the gear) [N m] are held constant,
     of any sign. With ``omega_ref`` (pinion reference speed [rad/s]) the load is
     speed-regulated: T2 is then the feed-forward torque and x[12] the controller integrator.
+
+    Shafts (``params.has_shafts``): ``far_ends`` = (phi_in, w_in, phi_out, w_out) [rad, rad/s]
+    are the shafts' far ends at ``t``, moving at constant speed over the interval
+    (phi_in(t + tau) = phi_in + w_in tau); the input shaft adds tau_in = k_shaft_in (phi_in -
+    theta1) + d_shaft_in (w_in - theta1_dot) to the pinion, the output shaft -tau_out =
+    -(k_shaft_out (theta2 - phi_out) + d_shaft_out (theta2_dot - w_out)) to the gear (T1, T2
+    still act). The shafts' springs and dampers are in the linear part; the far ends' affine
+    forcing is integrated exactly (:func:`far_end_forcing`). None: zeros. Without shafts
+    ``far_ends`` is ignored (the same bits as without the argument).
 
     ``table`` is a :class:`PreparedModel` from :func:`prepare` (fast; ``params`` may be
     None) or a MeshTable with ``params`` (prepared on every call: slow).
@@ -215,13 +268,26 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None,
     regulated = omega_ref is not None
     ladder = pm.propagators(h, regulated)
     w2 = float(omega_ref) * pm.rb1 / pm.rb2 if regulated else 0.0
-    c = (float(T1), float(T2), w2)
     p = pm.params
+    shafts = p.has_shafts
+    if shafts:   # the far ends' affine forcing: c_k = c_0 + k h b, its slope carried by the matrices
+        (t1e, t2e), (b1, b2) = far_end_forcing(pm, T1, T2, far_ends)
+        c = (t1e, t2e, w2)
+        slope = np.array((b1, b2, 0.0))
+        c_at = lambda j: np.array(c) + (j * h) * slope  # noqa: E731 - the inputs at sub-step j
+        extended = {}
+        nb = N_OUT + 1                # the buffer with a constant 1 for the slope column
+    else:
+        c = (float(T1), float(T2), w2)
+        slope = None
+        nb = N_BUF
     cl = p.contact_loss
-    cur = np.zeros(N_OUT)
-    oth = np.zeros(N_OUT)
+    cur = np.zeros(nb if shafts else N_OUT)
+    oth = np.zeros(nb if shafts else N_OUT)
     cur[:N_STATE] = x
     cur[B_C:N_BUF] = c
+    if shafts:
+        cur[N_OUT] = oth[N_OUT] = 1.0
     law = mesh_law_scalar(pm)
     ip, ea = 1.0 / pm.pitch, p.error_amplitude
     mu, isc, tanh = p.mu, 1.0 / p.friction_speed_scale, math.tanh
@@ -236,9 +302,15 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None,
             y = _output_matrix(pm) @ cur[:N_STATE]
             state = _zone(inputs(y[0], y[1], y[2], y[3], DRIVE)[4], cl)
             prop = ladder[state][0]
-            dot(prop.init, cur[:N_BUF], out=oth)
+            if shafts:
+                if state not in extended:
+                    extended[state] = (_extended(prop.init, prop.slope_init, slope),
+                                       _extended(prop.step, prop.slope_step, slope))
+                init, step = extended[state]
+            else:
+                init, step = prop.init, prop.step
+            dot(init, cur[:nb], out=oth)
             cur, oth = oth, cur
-            step = prop.step
             (a00, a01, a02, a03, a10, a11, a12, a13,
              a20, a21, a22, a23, a30, a31, a32, a33) = prop.h2
             (b00, b01, b02, b03, b10, b11, b12, b13,
@@ -258,7 +330,7 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None,
         if cl and (fm > 0.0) - (fm < 0.0) != state:
             # the sub-step into x_k changed state at its end: redo it from x_{k-1} (in oth)
             x_prev = oth[:N_STATE].copy()
-            cur[:N_STATE] = _located_substep(pm, ladder, x_prev, c, stats)
+            cur[:N_STATE] = _located_substep(pm, ladder, x_prev, c_at(k - 1) if shafts else c, stats, slope)
             need_init = True
             continue
         if k == n:
@@ -294,8 +366,9 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None,
         if cl and (fm > 0.0) - (fm < 0.0) != state:
             changed = True
         if changed:   # a stage is in another contact state: locate the change from x_k
-            oth[:N_STATE] = _located_substep(pm, ladder, cur[:N_STATE].copy(), c, stats)
-            oth[B_C:N_BUF] = c
+            oth[:N_STATE] = _located_substep(pm, ladder, cur[:N_STATE].copy(), c_at(k) if shafts else c, stats,
+                                             slope)
+            oth[B_C:N_BUF] = c_at(k + 1) if shafts else c
             cur, oth = oth, cur
             k += 1
             need_init = True
@@ -308,7 +381,7 @@ def advance(x, t, dt, T1, T2, table, params=None, max_step=None, omega_ref=None,
         m[18] = u31
         m[19] = u32
         m[20] = u33
-        dot(step, cur[:N_BUF], out=oth)                                     # x_{k+1} and the next stages' parts
+        dot(step, cur[:nb], out=oth)                                        # x_{k+1} and the next stages' parts
         cur, oth = oth, cur
         k += 1
     return cur[:N_STATE].copy()

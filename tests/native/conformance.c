@@ -239,12 +239,19 @@ static void choose_drive(void) {
     else { printf("FAIL      unknown model %s\n", fmu_model_name); exit(1); }
 }
 
+/* The gear pair's shafts (the sections "shafts"): while shaft_start is 1, initialize_with()
+ * starts every instance with both shafts and the far ends at the operating point
+ * (set_shafts); far_start holds those far ends (phi_in, w_in, phi_out, w_out). */
+static int shaft_start;
+static double far_start[4];
+static int set_shafts(fmi2Component c);
+
 /* setup + enter + exit with OK, optionally setting one value in initialization mode. */
 static void initialize_with(fmi2Component c, int vr, double v) {
     fmi2ValueReference r = (fmi2ValueReference)vr;
     if (fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0) != fmi2OK
-        || fmi2EnterInitializationMode(c) != fmi2OK || (vr >= 0 && fmi2SetReal(c, &r, 1, &v) != fmi2OK)
-        || fmi2ExitInitializationMode(c) != fmi2OK) {
+        || fmi2EnterInitializationMode(c) != fmi2OK || (shaft_start && !set_shafts(c))
+        || (vr >= 0 && fmi2SetReal(c, &r, 1, &v) != fmi2OK) || fmi2ExitInitializationMode(c) != fmi2OK) {
         printf("FAIL      initialization of a valid instance failed\n");
         exit(1);
     }
@@ -1088,8 +1095,8 @@ static void contact_state_access(void) {
     double v = 0.0, backward[2] = {-1000.0, -31.56}, f;
     int before, k, ok, seen[3] = {0, 0, 0};
     section("contact_state: an Integer output (fmi2GetInteger)");
-    CHECK(fmu_variables[cs].is_integer && fmu_variables[cs].kind == VAR_OUTPUT && cs == NV - 1,
-          "contact_state is an Integer output, the last value reference");
+    CHECK(fmu_variables[cs].is_integer && fmu_variables[cs].kind == VAR_OUTPUT && N_INT == 1 && INTS[0] == cs,
+          "contact_state is an Integer output, the only Integer variable");
     c = fresh_in(&log, TO_INSTANTIATED);
     before = log.count;
     CHECK(fmi2GetInteger(c, &cs, 1, &iv) == fmi2Error && logged(&log, before, fmi2Error, "fmi2GetInteger"),
@@ -1132,6 +1139,203 @@ static void contact_state_access(void) {
     CHECK(ok, "reversing torque, 150 ms: fmi2OK, contact_state = sign(F_mesh) at every step (%d steps)", k);
     CHECK(seen[0] && seen[1] && seen[2], "  ... with coast (%d), free (%d) and drive (%d) contact", seen[0], seen[1],
           seen[2]);
+    fmi2FreeInstance(c);
+}
+
+/* ------------------------------------------------------------------ shafts */
+/* The shafts the gear pair carries: parameters k_shaft_in, d_shaft_in, k_shaft_out,
+ * d_shaft_out (all 0: no shafts, the model as ever), far-end inputs phi_in, w_in, phi_out,
+ * w_out, known from the time they were set and moving at their speed: their age (the time
+ * since then) is the state vector's x[12], and tau_in, tau_out take the far ends at that age.
+ * The values: the drivetrain's shafts (2e4 N.m/rad, 10 N.m.s/rad; 2e5, 100), the far ends
+ * at the operating point of the start values (T1 and T2 carried by the shafts, not inputs). */
+#define K_IN 2e4
+#define D_IN 10.0
+#define K_OUT 2e5
+#define D_OUT 100.0
+static const char *const SHAFT_PARAMETERS[4] = {"k_shaft_in", "d_shaft_in", "k_shaft_out", "d_shaft_out"};
+static const char *const FAR_ENDS[4] = {"phi_in", "w_in", "phi_out", "w_out"};
+
+/* In initialization mode: both shafts, T1 = T2 = 0, the input shaft twisted by the start T1
+ * (phi_in = T1 / k_in, w_in = omega1_start) and the output shaft by the start T2 against the
+ * gear's static equilibrium (read in initialization mode): phi_out = theta2 - T2 / k_out,
+ * w_out = omega2. 1 if every call returned fmi2OK. */
+static int set_shafts(fmi2Component c) {
+    const double par[4] = {K_IN, D_IN, K_OUT, D_OUT}, zero[2] = {0.0, 0.0};
+    fmi2ValueReference pv[4], fv[4], tv[2] = {must_vr("T1"), must_vr("T2")};
+    fmi2ValueReference gv[2] = {must_vr("theta2"), must_vr("omega2")};
+    double g[2], t1 = fmu_variables[tv[0]].start, t2 = fmu_variables[tv[1]].start;
+    int i;
+    for (i = 0; i < 4; i++) {
+        pv[i] = must_vr(SHAFT_PARAMETERS[i]);
+        fv[i] = must_vr(FAR_ENDS[i]);
+    }
+    far_start[0] = t1 / K_IN;
+    far_start[1] = fmu_variables[must_vr("omega1_start")].start;
+    if (fmi2SetReal(c, pv, 4, par) != fmi2OK || fmi2SetReal(c, tv, 2, zero) != fmi2OK
+        || fmi2SetReal(c, fv, 2, far_start) != fmi2OK || fmi2GetReal(c, gv, 2, g) != fmi2OK)
+        return 0;
+    far_start[2] = g[0] - t2 / K_OUT;
+    far_start[3] = g[1];
+    return fmi2SetReal(c, fv + 2, 2, far_start + 2) == fmi2OK;
+}
+
+static fmi2Component shaft_instance(Log *log, const char *name) {
+    fmi2Component c = instantiate(log, name);
+    shaft_start = 1;
+    initialize(c);
+    shaft_start = 0;
+    return c;
+}
+
+/* n steps of H from step index k0 with the inputs held (the far ends moving at their speed). */
+static int run_held(fmi2Component c, int k0, int n) {
+    int k;
+    for (k = k0; k < k0 + n; k++)
+        if (fmi2DoStep(c, k * H, H, fmi2False) != fmi2OK) return 0;
+    return 1;
+}
+
+static double value_of(fmi2Component c, const char *name) {
+    fmi2ValueReference vr = must_vr(name);
+    double v = NAN;
+    if (fmi2GetReal(c, &vr, 1, &v) != fmi2OK) return NAN;
+    return v;
+}
+
+/* tau_in, tau_out of the outputs theta1, omega1, theta2, omega2 and the far ends far_start at
+ * the age `age` (helical_gear_pair.c model_outputs: the same operations, hence the same bits). */
+static void shaft_torques(fmi2Component c, double age, double *tau) {
+    double th1 = value_of(c, "theta1"), w1 = value_of(c, "omega1"), th2 = value_of(c, "theta2");
+    double w2 = value_of(c, "omega2");
+    tau[0] = K_IN * ((far_start[0] + far_start[1] * age) - th1) + D_IN * (far_start[1] - w1);
+    tau[1] = K_OUT * (th2 - (far_start[2] + far_start[3] * age)) + D_OUT * (w2 - far_start[3]);
+}
+
+/* The age x[12] in a serialized FMU state. */
+static double serialized_age(fmi2Component c) {
+    fmi2FMUstate s = NULL;
+    unsigned char *b;
+    size_t n;
+    double age = NAN;
+    if (fmi2GetFMUstate(c, &s) != fmi2OK) return NAN;
+    b = serialize(c, s, &n);
+    memcpy(&age, b + OFF_X(NV) + 8 * 12, sizeof age);
+    free(b);
+    fmi2FreeFMUstate(c, &s);
+    return age;
+}
+
+static void shafts(void) {
+    DECLARE_LOG(log);
+    fmi2Component c, d;
+    fmi2FMUstate s = NULL;
+    fmi2ValueReference fv[4], par;
+    double a[256], b[256], tau[2], got[2], age, v, saved_drive = drive_value, ref[256], moved[4];
+    unsigned char *blob;
+    size_t n, i;
+    int before, k, ok;
+    for (i = 0; i < 4; i++) fv[i] = must_vr(FAR_ENDS[i]);
+    section("shafts: invalid shaft parameters (fmi2ExitInitializationMode: fmi2Error)");
+    refuse_init("k_shaft_in", -1.0, "k_shaft_in");
+    refuse_init("k_shaft_in", 1e10, "k_shaft_in");       /* the range is [0, 1e10) */
+    refuse_init("d_shaft_in", NAN, "d_shaft_in");
+    refuse_init("k_shaft_out", INFINITY, "k_shaft_out");
+    refuse_init("d_shaft_out", 1e8, "d_shaft_out");      /* [0, 1e8) */
+    refuse_init("d_shaft_out", -1e-9, "d_shaft_out");
+    accept_init("k_shaft_in", 0.0);
+    accept_init("k_shaft_out", 2e5);                     /* one shaft, its far end at rest at 0 */
+    c = fresh_in(&log, TO_STEP_COMPLETE);
+    par = must_vr("k_shaft_in");
+    v = 2e4;
+    before = log.count;
+    CHECK(fmi2SetReal(c, &par, 1, &v) == fmi2Error && logged(&log, before, fmi2Error, "fixed"),
+          "fmi2SetReal of k_shaft_in after initialization: fmi2Error, logged (%s)", log.message);
+    fmi2FreeInstance(c);
+
+    section("shafts: bad far ends at step time (fmi2Discard, state unchanged, rollback continues)");
+    shaft_start = 1;        /* every instance of bad_input with the shafts, T1 = T2 = 0 */
+    drive_value = 0.0;
+    reference(10, drive_value, ref);
+    for (i = 0; i < 4; i++) {
+        int angle = i % 2 == 0;
+        bad_input(fv[i], INFINITY, 0, ref);
+        bad_input(fv[i], -INFINITY, 1, ref);
+        bad_input(fv[i], angle ? 1e12 : 1e6, 0, ref);    /* the ranges (-1e12, 1e12) rad, (-1e6, 1e6) rad/s */
+        bad_input(fv[i], angle ? -1.5e12 : -2e6, 1, ref);
+    }
+    shaft_start = 0;
+    drive_value = saved_drive;
+
+    section("shafts: the far ends' age (x[12]) and tau_in, tau_out");
+    c = shaft_instance(&log, "shafts");
+    shaft_torques(c, 0.0, tau);
+    got[0] = value_of(c, "tau_in");
+    got[1] = value_of(c, "tau_out");
+    CHECK(same_bits(got, tau, 2) && fabs(tau[0] - fmu_variables[must_vr("T1")].start) < 1e-9 * fabs(tau[0]),
+          "at the start: tau_in = %.17g N.m (the start T1), tau_out = %.17g N.m, of the far ends as set", got[0], got[1]);
+    ok = run_held(c, 0, 1);
+    shaft_torques(c, H, tau);
+    got[0] = value_of(c, "tau_in");
+    got[1] = value_of(c, "tau_out");
+    CHECK(ok && same_bits(got, tau, 2) && serialized_age(c) == H,
+          "one step with the far ends held: their age is H, tau_in and tau_out are at phi + w H (bit-identical)");
+    ok = fmi2SetReal(c, fv, 1, far_start) == fmi2OK;   /* phi_in set again (the same value) */
+    shaft_torques(c, 0.0, tau);
+    got[0] = value_of(c, "tau_in");
+    got[1] = value_of(c, "tau_out");
+    CHECK(ok && same_bits(got, tau, 2) && serialized_age(c) == 0.0,
+          "setting phi_in restarts the age: tau_in, tau_out at the far ends as set (direct feedthrough)");
+    fmi2FreeInstance(c);
+
+    c = shaft_instance(&log, "held");
+    d = shaft_instance(&log, "set");
+    for (i = 0; i < 4; i++) moved[i] = i % 2 == 0 ? far_start[i] + far_start[i + 1] * H : far_start[i];
+    ok = run_held(c, 0, 2) && run_held(d, 0, 1) && fmi2SetReal(d, fv, 4, moved) == fmi2OK && run_held(d, 1, 1);
+    get_all(c, a);
+    get_all(d, b);
+    a[must_vr("tau_in")] = b[must_vr("tau_in")];    /* (phi + w H) + w H and phi + w 2H: not the same bits */
+    a[must_vr("tau_out")] = b[must_vr("tau_out")];
+    CHECK(ok && outputs_equal(a, b),
+          "far ends held over two steps = set to phi + w H after the first: the same state (bit-identical outputs)");
+    fmi2FreeInstance(c);
+    fmi2FreeInstance(d);
+
+    section("shafts: FMU state with the far ends' age");
+    c = shaft_instance(&log, "state");
+    ok = run_held(c, 0, 5) && fmi2GetFMUstate(c, &s) == fmi2OK;
+    blob = serialize(c, s, &n);
+    for (age = 0.0, k = 0; k < 5; k++) age += H;
+    CHECK(ok && serialized_age(c) == age, "after 5 held steps the serialized x[12] is their age, 5 H");
+    ok = run_held(c, 5, 5);
+    get_all(c, a);
+    fmi2FreeFMUstate(c, &s);
+    d = instantiate(&log, "restored");
+    fmi2SetupExperiment(d, fmi2False, 0.0, 0.0, fmi2False, 0.0);
+    ok = ok && fmi2DeSerializeFMUstate(d, (const fmi2Byte *)blob, n, &s) == fmi2OK && fmi2SetFMUstate(d, s) == fmi2OK;
+    CHECK(ok, "the state deserialized into a fresh instance is accepted (its outputs follow from its state)");
+    CHECK(run_held(d, 5, 5), "  ... and steps");
+    get_all(d, b);
+    CHECK(same_bits(a, b, NV), "  ... bit-identically to the run that was not interrupted");
+    fmi2FreeFMUstate(d, &s);
+    free(blob);
+    fmi2FreeInstance(c);
+    fmi2FreeInstance(d);
+
+    section("shafts: without shafts the far ends change nothing");
+    reference(10, drive_value, ref);
+    c = instantiate(&log, "shaftless");
+    initialize(c);
+    ok = 1;
+    for (k = 0; k < 10 && ok; k++) {
+        for (i = 0; i < 4; i++) moved[i] = (i % 2 == 0 ? 100.0 : 30.0) * (k + 1.0) * (i < 2 ? 1.0 : -1.0);
+        ok = fmi2SetReal(c, fv, 4, moved) == fmi2OK && run(c, k, 1, drive_value);
+    }
+    get_all(c, a);
+    CHECK(ok && outputs_equal(a, ref) && a[must_vr("tau_in")] == 0.0 && a[must_vr("tau_out")] == 0.0
+          && serialized_age(c) == 0.0,
+          "far ends set at every step: the outputs equal the reference run (bit-identical), tau_in = tau_out = 0, "
+          "x[12] stays 0");
     fmi2FreeInstance(c);
 }
 
@@ -1414,6 +1618,7 @@ int main(int argc, char **argv) {
         fmu_state();
         if (is_gear) forged_states();
         if (is_gear) contact_state_access();
+        if (is_gear) shafts();
         reset();
         independence(is_gear ? 60 : 200);
         logging();
