@@ -14,7 +14,9 @@ Runners (each an assembly of the same FMUs, same start):
   coupling), h = 5e-5 s;
 * the fmpy master with the feedthrough resolved (``coupling="jacobi-feedthrough"``) at
   h = 1.25e-4 s, the step at which its coupling error is at most today's
-  (docs/drivetrain.md).
+  (docs/drivetrain.md);
+* the gear FMU carrying both shafts (``shafts="in-gear"``: motor, gear, load; three FMUs),
+  plain Jacobi at h = 1e-3 s, with libcosim and with the fmpy master.
 
 Real-time factor = simulated time / wall-clock time (libcosim's convention: > 1 is faster
 than real time). Each round runs every runner once, in turn (interleaved, so that the
@@ -24,8 +26,10 @@ and the assembly's design (``drivetrain_assembly``). The FMUs' extraction is cac
 process (``gearmodel.cosim.unzipped``), so only the first round pays for it. Each runner's
 steady state (last 0.1 s) is printed with it: the speed-ratio error and the power-balance
 residual in % of the friction loss. The last line is one JSON object: ``rtf_libcosim``,
-``rtf_fmpy_master`` (the run-up with the fmpy master, resolved feedthrough),
-``rtf_two_stage`` (the two-stage gearbox, same master), and every runner's figure.
+``rtf_fmpy_master`` (the run-up with the shafts in the gear FMU, libcosim and the fmpy master),
+``rtf_two_stage`` (the two-stage gearbox, fmpy master, resolved feedthrough),
+``rtf_libcosim_shaft_fmus``, ``rtf_fmpy_master_shaft_fmus`` (the run-up with shaft FMUs) and every
+runner's figure.
 """
 import argparse
 import json
@@ -43,7 +47,7 @@ from gearmodel.fmu_build import build_fmu  # noqa: E402
 T_RUNUP, T_TWO_STAGE, WINDOW = 0.4, 0.6, 0.1
 STAGE2 = {"gear": {"z1": 27, "z2": 90, "normal_module": 0.006, "helix_angle": 0.3, "face_width": 0.06},
           "table": {"torque": 3300.0, "n_slices": 32, "n_phase": 128}}   # examples/two_stage_gearbox.py
-H_TODAY, H_FEEDTHROUGH = 5e-5, 1.25e-4
+H_TODAY, H_FEEDTHROUGH, H_IN_GEAR = 5e-5, 1.25e-4, 1e-3
 
 
 def runners(tmp: Path) -> dict:
@@ -72,6 +76,14 @@ def runners(tmp: Path) -> dict:
                 T_RUNUP, (lambda a, h: lambda: ssp.run_fmpy(a, T_RUNUP, h))(archive, h), check1)
             out[f"two-stage, libcosim, jacobi, h={h:g}"] = (
                 T_TWO_STAGE, (lambda a, h: lambda: dt.simulate_libcosim(a, T_TWO_STAGE, h))(two, h), check2)
+    # the gear FMU carrying both shafts: three FMUs, plain Jacobi (libcosim's only order)
+    params = dt.DrivetrainParameters(step=H_IN_GEAR, shafts="in-gear")
+    asm, _, info = dt.drivetrain_assembly(components, gear, params)
+    check = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm, info)
+    out[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (
+        T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR))(asm), check)
+    out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
+        T_RUNUP, (lambda a: lambda: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR))(asm), check)
     return out
 
 
@@ -103,9 +115,11 @@ def main():
         ss = checks[name]
         print(f"{name:>48} {t_sim:>13.2f} {m:>9.3f} {rtf[name]:>17.2f} {ss['ratio_error']:>12.1e} "
               f"{100 * ss['residual_rel_friction']:>25.3f}")
-    summary = {"rtf_libcosim": rtf[f"run-up, libcosim, jacobi, h={H_TODAY:g}"],
-               "rtf_fmpy_master": rtf[f"run-up, fmpy master, feedthrough, h={H_FEEDTHROUGH:g}"],
+    summary = {"rtf_libcosim": rtf[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"],
+               "rtf_fmpy_master": rtf[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR:g}"],
                "rtf_two_stage": rtf[f"two-stage, fmpy master, feedthrough, h={H_FEEDTHROUGH:g}"],
+               "rtf_libcosim_shaft_fmus": rtf[f"run-up, libcosim, jacobi, h={H_TODAY:g}"],
+               "rtf_fmpy_master_shaft_fmus": rtf[f"run-up, fmpy master, feedthrough, h={H_FEEDTHROUGH:g}"],
                "runners": rtf}
     print(json.dumps(summary))
 

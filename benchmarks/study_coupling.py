@@ -53,6 +53,9 @@ from gearmodel.fmu_build import build_fmu  # noqa: E402
 
 SCHEMES = ("jacobi", "jacobi-feedthrough", "gear-carries-shafts")
 RUN_TIME = 0.08      # s of simulated time per measured step (>= 10 periods of the slowest shaft mode)
+#: Steps per measured run with the shafts in the gear FMU: near its limit (~6e-3 s) RUN_TIME would
+#: be only 13 steps, too few to see a growth of the step map's slowest-decaying mode.
+IN_GEAR_STEPS = 120
 
 
 # ---------------------------------------------------------------------------- linear prediction
@@ -204,14 +207,19 @@ def _perturbed(assembly: dt.Assembly, factor: float) -> dt.Assembly:
 
 
 def measured_unstable(assembly: dt.Assembly, h: float, coupling: str) -> bool:
+    """Whether the run at step h fails or its oscillation grows; with the shafts in the gear FMU
+    (three FMUs, plain Jacobi) the run is IN_GEAR_STEPS steps long, at least RUN_TIME."""
+    in_gear = coupling == "gear-carries-shafts"
+    record = ["gear.tau_in", "gear.tau_out", "gear.F_mesh"] if in_gear else \
+        ["shaft_in.tau", "shaft_out.tau", "gear.F_mesh"]
+    run_time = max(RUN_TIME, IN_GEAR_STEPS * h) if in_gear else RUN_TIME
     try:
-        res = dt.simulate(assembly, RUN_TIME, h, coupling=coupling,
-                          record=["shaft_in.tau", "shaft_out.tau", "gear.F_mesh"])
+        res = dt.simulate(assembly, run_time, h, coupling="jacobi" if in_gear else coupling, record=record)
     except RuntimeError:
         return True
     n = len(res)
     q2, q4 = slice(n // 4, n // 2), slice(3 * n // 4, n)
-    for name in ("shaft_in.tau", "shaft_out.tau", "gear.F_mesh"):
+    for name in record:
         x = res[name]
         if not np.all(np.isfinite(x)):
             return True
@@ -248,11 +256,14 @@ def main():
             assembly = _perturbed(assembly, 1.01)
             lin = linear_drivetrain(params, info, op)
             j_gear = info.model.J1 + info.model.J2 / info.ratio ** 2   # pinion + gear referred to the pinion
+            in_gear, _, _ = dt.drivetrain_assembly(components, gear, dt.DrivetrainParameters(
+                input_shaft=shaft, step=1e-3, shafts="in-gear"), start="operating-point")
+            in_gear = _perturbed(in_gear, 1.01)
             for scheme in SCHEMES:
                 pred = predicted_limit(lin, scheme)
                 closed = shaft_mode_limit(shaft.k, shaft.d, params.motor.J, j_gear, scheme) \
                     if scheme != "gear-carries-shafts" else math.nan
-                meas = measured_limit(assembly, scheme, pred) if scheme != "gear-carries-shafts" else (math.nan,) * 2
+                meas = measured_limit(in_gear if scheme == "gear-carries-shafts" else assembly, scheme, pred)
                 rows.append((label, scheme, pred, closed, meas))
                 key = f"{'default' if label.startswith('default') else 'light'}_{scheme.replace('-', '_')}"
                 out[f"{key}_predicted_s"] = pred
@@ -263,7 +274,7 @@ def main():
     print(f"\n{'setting':>20} {'coupling':>20} {'predicted h* [s]':>17} {'shaft mode alone':>17} "
           f"{'measured h* [s]':>22}")
     for label, scheme, pred, closed, meas in rows:
-        m = "not measured (planned)" if math.isnan(meas[0]) else f"{meas[0]:.3g} ... {meas[1]:.3g}"
+        m = f"{meas[0]:.3g} ... {meas[1]:.3g}"
         c = "" if math.isnan(closed) else f"{closed:.3g}"
         print(f"{label:>20} {scheme:>20} {pred:>17.3g} {c:>17} {m:>22}")
     print(json.dumps(out))

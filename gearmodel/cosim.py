@@ -226,11 +226,13 @@ class _Instances:
                 self.outputs[inst.name] = [n for n, v in variables.items()
                                            if v.causality == "output" and v.type == "Real"]
                 self.inputs[inst.name] = [n for n, v in variables.items() if v.causality == "input" and v.type == "Real"]
-                # direct feedthrough (ModelStructure): an output that depends on an input; no
+                # direct feedthrough (ModelStructure): the inputs some output depends on; no
                 # dependency list means "depends on all"
-                self.feedthrough[inst.name] = bool(self.inputs[inst.name]) and any(
-                    u.dependencies is None or any(d.causality == "input" for d in u.dependencies)
-                    for u in md.outputs)
+                through = set()
+                for u in md.outputs:
+                    through |= set(self.inputs[inst.name]) if u.dependencies is None else \
+                        {d.name for d in u.dependencies if d.causality == "input"}
+                self.feedthrough[inst.name] = through
                 slave = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
                                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=inst.name)
                 slave.instantiate(callbacks=self._callbacks, loggingOn=True)
@@ -302,7 +304,11 @@ COUPLINGS = ("jacobi", "jacobi-feedthrough", "gauss-seidel")
 def _feedthrough_order(assembly: Assembly, fmus: _Instances) -> list:
     """The direct-feedthrough instances in an order in which each one's feedthrough sources
     come before it; ``ValueError`` for an algebraic loop (a cycle of feedthrough instances)."""
-    ft = [i.name for i in assembly.instances if fmus.feedthrough[i.name]]
+    # an instance is a feedthrough instance of this assembly if a connected input of it reaches
+    # an output directly (the gear pair's tau_in from phi_in is, its T1 is not)
+    connected = {d for _, d in assembly.connections}
+    ft = [i.name for i in assembly.instances
+          if any(f"{i.name}.{u}" in connected for u in fmus.feedthrough[i.name])]
     after = {n: {s.partition(".")[0] for s, d in assembly.connections
                  if d.partition(".")[0] == n and s.partition(".")[0] in ft} for n in ft}
     done = []

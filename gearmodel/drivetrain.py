@@ -112,6 +112,18 @@ DAMPING_PER_KH = {"jacobi": 2.0, "gauss-seidel": 2.0, "jacobi-feedthrough": 1.0}
 MAX_ROTOR_INTERNAL_STEP = 1.25e-5
 
 
+#: Where the drivetrain's shafts are (:class:`DrivetrainParameters` ``shafts``): ``"fmus"``, a
+#: TorsionalSpringDamper FMU each, between the rotor FMUs; ``"in-gear"``, carried by the gear FMU
+#: (its parameters k_shaft_in ... d_shaft_out, far ends phi_in, w_in, phi_out, w_out as inputs),
+#: which integrates them exactly with the mesh: the motor and the load couple to it directly.
+SHAFT_MODELS = ("fmus", "in-gear")
+#: Longest communication step [s] of a drivetrain whose gear FMU carries its shafts: what is left
+#: to the explicit coupling is the motor's and the load's rotor on a torque held over the step
+#: (docs/drivetrain.md, "Stability of the coupling": predicted limit 6e-3 s for the default
+#: drivetrain, measured stable at 2e-3 s from rest); 2e-3 s keeps a factor of about 2.
+MAX_STEP_SHAFTS_IN_GEAR = 2e-3
+
+
 def _check_shaft(name: str, shaft, step: float, coupling: str) -> None:
     need = DAMPING_PER_KH[coupling] * shaft.k * step
     if shaft.d < need:
@@ -214,6 +226,7 @@ class DrivetrainParameters:
     gear: dict = field(default_factory=dict)
     step: float = 5e-5
     coupling: str = "jacobi"
+    shafts: str = "fmus"
 
     def __post_init__(self):
         _positive(self, "omega1", hi=1e4, unit="rad/s")
@@ -227,8 +240,17 @@ class DrivetrainParameters:
             shown = repr(self.coupling) if isinstance(self.coupling, str) and len(self.coupling) <= 40 \
                 else f"<{type(self.coupling).__name__}>"
             raise ValueError(f"coupling={shown}; allowed: {', '.join(DAMPING_PER_KH)}")
-        for name in ("input_shaft", "output_shaft"):
-            _check_shaft(name, getattr(self, name), self.step, self.coupling)
+        if not isinstance(self.shafts, str) or self.shafts not in SHAFT_MODELS:
+            shown = repr(self.shafts) if isinstance(self.shafts, str) and len(self.shafts) <= 40 \
+                else f"<{type(self.shafts).__name__}>"
+            raise ValueError(f"shafts={shown}; allowed: {', '.join(SHAFT_MODELS)}")
+        if self.shafts == "fmus":
+            for name in ("input_shaft", "output_shaft"):
+                _check_shaft(name, getattr(self, name), self.step, self.coupling)
+        elif self.step > MAX_STEP_SHAFTS_IN_GEAR:
+            raise ValueError(f"step={self.step!r} s is too long for shafts='in-gear': at most "
+                             f"{MAX_STEP_SHAFTS_IN_GEAR:g} s (the motor and the load on the torques held over a "
+                             "step; docs/drivetrain.md, 'Stability of the coupling')")
         self.motor.slip(self.torque)  # raises if the torque exceeds the breakdown torque
         object.__setattr__(self, "gear", {str(k): float(v) for k, v in dict(self.gear).items()})
 
@@ -312,6 +334,8 @@ def drivetrain_assembly(components: dict, gear_fmu, params: DrivetrainParameters
     Returns ``(assembly, operating_point, gear_info)``.
     """
     _check_start(start)
+    if params.shafts == "in-gear":
+        return _shafts_in_gear_assembly(components, gear_fmu, params, start)
     gear = gear_info(gear_fmu, {**params.gear, "omega1_start": params.omega1})
     _check_step(gear, params.step, "the gear FMU", params.coupling)
     op = params.operating_point(gear)
@@ -340,6 +364,49 @@ def drivetrain_assembly(components: dict, gear_fmu, params: DrivetrainParameters
     return Assembly(instances, connections, name="drivetrain"), op, gear
 
 
+def _shaft_parameters(params: DrivetrainParameters) -> dict:
+    return {"k_shaft_in": params.input_shaft.k, "d_shaft_in": params.input_shaft.d,
+            "k_shaft_out": params.output_shaft.k, "d_shaft_out": params.output_shaft.d}
+
+
+def _shafts_in_gear_assembly(components: dict, gear_fmu, params: DrivetrainParameters, start: str):
+    """:func:`drivetrain_assembly` with ``params.shafts == "in-gear"``: motor, gear FMU (carrying
+    both shafts), load; three FMUs::
+
+        motor.phi,w ──> gear.phi_in,w_in     gear.tau_in ──> motor.tau
+        load.phi,w ──> gear.phi_out,w_out    gear.tau_out ──> load.tau
+
+    The start as with shaft FMUs: the gear FMU's static equilibrium is computed under the input
+    shaft's torque at the start, k_in (phi_in - theta1) with theta1 = 0, so the motor (and the
+    gear's far-end input phi_in) start at T1/k_in; the load at theta2 - T2/k_out. The gear's own
+    torque inputs T1, T2 stay 0 (the shafts carry the torques)."""
+    from gearmodel import dynamics
+
+    shafts = _shaft_parameters(params)
+    gear = gear_info(gear_fmu, {**params.gear, **shafts, "omega1_start": params.omega1})
+    op = params.operating_point(gear)
+    if start == "rest":
+        t1 = params.motor.starting_torque
+        w1, wl = 0.0, 0.0
+        t2 = dynamics.mean_load_torque(gear.model, t1)
+    else:
+        t1, t2, w1, wl = op["T1"], op["T2"], op["omega1"], op["omega_load"]
+    phi_in = t1 / params.input_shaft.k        # theta1 = 0 at the start (the FMU's static equilibrium)
+    g_start = {**params.gear, **shafts, "omega1_start": w1, "T1": 0.0, "T2": 0.0,
+               "phi_in": phi_in, "w_in": w1, "w_out": wl}
+    g0 = initial_outputs(gear_fmu, g_start)
+    phi_out = g0["theta2"] - t2 / params.output_shaft.k
+    g_start["phi_out"] = phi_out
+    instances = (
+        Instance("motor", components["InductionMotor"], _motor_start(params, op, phi_in, w1)),
+        Instance("gear", gear_fmu, g_start),
+        Instance("load", components["InertiaLoad"], _load_start(params, op, phi_out, wl)),
+    )
+    connections = [("motor.phi", "gear.phi_in"), ("motor.w", "gear.w_in"), ("gear.tau_in", "motor.tau"),
+                   ("load.phi", "gear.phi_out"), ("load.w", "gear.w_out"), ("gear.tau_out", "load.tau")]
+    return Assembly(instances, connections, name="drivetrain"), op, gear
+
+
 def two_stage_assembly(components: dict, gear_fmu_1, gear_fmu_2,
                        params: DrivetrainParameters = DrivetrainParameters(),
                        intermediate_shaft: ShaftParameters = ShaftParameters(1e5, 50.0),
@@ -356,6 +423,9 @@ def two_stage_assembly(components: dict, gear_fmu_1, gear_fmu_2,
     from gearmodel import dynamics
 
     _check_start(start)
+    if params.shafts != "fmus":
+        raise ValueError(f"shafts={params.shafts!r}: the two-stage gearbox has shaft FMUs only (shafts='fmus'); "
+                         "its intermediate shaft couples two gear FMUs")
     _check_shaft("intermediate_shaft", intermediate_shaft, params.step, params.coupling)
     g1 = gear_info(gear_fmu_1, {**params.gear, "omega1_start": params.omega1})
     t_mid = dynamics.mean_load_torque(g1.model, params.torque)
@@ -416,6 +486,33 @@ def friction_power(res, gear: GearInfo, name: str = "gear") -> np.ndarray:
                                                    - pm.interp(pm.fl2_row, phase) * res[f"{name}.omega2"])
 
 
+def _whole_mesh_periods(res, gear: tuple, window: float) -> np.ndarray:
+    """The rows of ``res`` in the last ``window`` seconds shortened to a whole number (>= 1) of
+    mesh periods of ``gear`` = (instance name, GearInfo), with a first row interpolated
+    linearly at the window's start."""
+    t = res["time"]
+    name, info = gear
+    last = res[t >= t[-1] - window - 1e-12]
+    omega1 = abs(float(np.trapezoid(last[f"{name}.omega1"], last["time"]) / (last["time"][-1] - last["time"][0])))
+    if not omega1 > 0:
+        return last
+    period = info.model.pitch / omega1
+    cycles = math.floor(window / period + 1e-9)
+    if cycles < 1:
+        return last
+    start = t[-1] - cycles * period
+    rows = res[t > start + 1e-12 * period]
+    k = np.searchsorted(t, start) - 1          # t[k] <= start < t[k + 1]
+    if k < 0:
+        return last
+    first = np.empty(1, dtype=res.dtype)
+    a = (start - t[k]) / (t[k + 1] - t[k])
+    for n in res.dtype.names:
+        first[n] = (1.0 - a) * res[n][k] + a * res[n][k + 1]
+    first["time"] = start
+    return np.concatenate([first, rows])
+
+
 def steady_state(res, assembly: Assembly, gears: dict, window: float) -> dict:
     """Steady-state checks over the last ``window`` seconds of a drivetrain result.
 
@@ -431,13 +528,20 @@ def steady_state(res, assembly: Assembly, gears: dict, window: float) -> dict:
       gear pairs' mesh and bearing damping and their stored mesh/bearing strain energy
       (not outputs of the gear FMU; both are small at steady speed, see docs/drivetrain.md).
       ``residual`` is what remains; ``residual_rel_friction`` relates it to P_friction.
+
+    The window used is ``window`` shortened to a whole number of mesh periods of the first gear
+    (angular pitch / mean omega1 over ``window``), its start interpolated linearly between
+    samples: the steady state is periodic with the mesh, so the means of the fluctuating powers
+    (P_em moves by about 17 W at the mesh frequency in the run-up example) are then not biased
+    by a part cycle and the stored energies at the two ends are at the same mesh phase.
+    Over a part cycle the estimate moved by up to 0.3 % of the friction loss with the phase
+    at which the window happened to end (docs/drivetrain.md).
     """
     t = res["time"]
     if not (0 < window <= 0.5 * (t[-1] - t[0])):
         raise ValueError(f"window={window!r} s must be in (0, {0.5 * (t[-1] - t[0]):.4g}] s: at most half of "
                          "the simulated time, so that the run-up before it has settled")
-    sel = t >= t[-1] - window - 1e-12
-    w = res[sel]
+    w = _whole_mesh_periods(res, next(iter(gears.items())), window)
     dur = w["time"][-1] - w["time"][0]
 
     def mean(x):  # trapezoidal time average over the window
@@ -469,6 +573,17 @@ def steady_state(res, assembly: Assembly, gears: dict, window: float) -> dict:
         k, rel0 = assembly.instance(s).start["k"], assembly.instance(s).start.get("phi_rel0", 0.0)
         twist = w[conn[f"{s}.phi_a"]] - w[conn[f"{s}.phi_b"]] - rel0
         e += 0.5 * k * (twist[-1] ** 2 - twist[0] ** 2)
+    # shafts carried by a gear FMU: twist and damper loss from the far ends' and the bodies' signals
+    for name in gears:
+        g = assembly.instance(name).start
+        for side, body, sign in (("in", "1", 1.0), ("out", "2", -1.0)):
+            k, d = g.get(f"k_shaft_{side}", 0.0), g.get(f"d_shaft_{side}", 0.0)
+            if k == 0.0 and d == 0.0:
+                continue
+            phi, speed = w[conn[f"{name}.phi_{side}"]], w[conn[f"{name}.w_{side}"]]
+            twist = sign * (phi - w[f"{name}.theta{body}"])
+            out["P_shaft_damping"] += mean(d * (speed - w[f"{name}.omega{body}"]) ** 2)
+            e += 0.5 * k * (twist[-1] ** 2 - twist[0] ** 2)
     out["dE_dt"] = e / dur
     out["residual"] = out["P_em"] - out["P_load"] - out["P_friction"] - out["P_shaft_damping"] - out["dE_dt"]
     out["residual_rel_friction"] = out["residual"] / out["P_friction"]
