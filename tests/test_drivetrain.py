@@ -307,11 +307,11 @@ def test_an_fmu_rewritten_in_place_is_extracted_afresh(fmus, tmp_path):
     assert "c.w" in first.dtype.names and "c.tau" in second.dtype.names and "c.w" not in second.dtype.names
 
 
-def _grows(res) -> bool:
+def _grows(res, names=("shaft_in.tau", "shaft_out.tau", "gear.F_mesh")) -> bool:
     """A growing oscillation (benchmarks/study_coupling.py's criterion): the largest deviation
     from the mean over the last quarter of the run exceeds 1.3 times that of the second."""
     n = len(res)
-    for name in ("shaft_in.tau", "shaft_out.tau", "gear.F_mesh"):
+    for name in names:
         x = res[name]
         amp = [np.max(np.abs(x[s] - np.mean(x[s]))) for s in (slice(n // 4, n // 2), slice(3 * n // 4, n))]
         if not np.all(np.isfinite(x)) or amp[1] > 1.3 * amp[0]:
@@ -360,6 +360,100 @@ def test_feedthrough_coupling_at_a_longer_step_keeps_the_steady_state_physics(fm
     ma, mf = _window_means(runs["master"], names), _window_means(res, names)
     for n in names:
         assert mf[n] == pytest.approx(ma[n], rel=1e-5), n
+
+
+# ---------------------------------------------------------------------------- shafts in the gear FMU
+H_IN_GEAR = 1e-3   # s: 20 x today's step (docs/drivetrain.md: limit 6.0e-3 s, accuracy)
+IN_GEAR_LIMIT = 5.98e-3   # s: the predicted limit (benchmarks/study_coupling.py, gear-carries-shafts)
+
+
+@pytest.fixture(scope="session")
+def in_gear(fmus):
+    params = dt.DrivetrainParameters(step=H_IN_GEAR, shafts="in-gear")
+    assembly, op, gear = dt.drivetrain_assembly(fmus["components"], fmus["gear"], params)
+    return {"assembly": assembly, "op": op, "gear": gear,
+            "master": dt.simulate(assembly, T_RUN, H_IN_GEAR),
+            "libcosim": dt.simulate_libcosim(assembly, T_RUN, H_IN_GEAR)}
+
+
+def test_gear_carrying_its_shafts_is_three_fmus_started_in_equilibrium(in_gear):
+    """Motor, gear, load; the gear's own torque inputs 0 and its far-end inputs the rotors' start
+    (the input shaft twisted by the motor's starting torque: tau_in at t = 0 is that torque to
+    round-off, 1e-12)."""
+    asm = in_gear["assembly"]
+    assert [i.name for i in asm.instances] == ["motor", "gear", "load"]
+    assert sorted(asm.connections) == sorted([
+        ("motor.phi", "gear.phi_in"), ("motor.w", "gear.w_in"), ("gear.tau_in", "motor.tau"),
+        ("load.phi", "gear.phi_out"), ("load.w", "gear.w_out"), ("gear.tau_out", "load.tau")])
+    g = asm.instance("gear").start
+    assert g["T1"] == g["T2"] == 0.0 and g["phi_in"] == asm.instance("motor").start["phi_start"]
+    m = dt.DrivetrainParameters().motor
+    assert in_gear["master"]["gear.tau_in"][0] == pytest.approx(m.starting_torque, rel=1e-12)
+
+
+@pytest.mark.parametrize("run", ["master", "libcosim"])
+def test_gear_carrying_its_shafts_keeps_the_steady_state_physics(in_gear, runs, run):
+    """The run-up from rest at 1e-3 s (20 x today's step; with shaft FMUs Jacobi is unstable
+    above 7.4e-5 s): the speed ratio as in test_steady_state_speed_ratio_and_power_balance
+    (tolerance 1e-5), the power balance to 0.1 % of the friction loss (the issue's bound;
+    observed 0.039 % at this step, 0.014 % for the shaft-FMU run at 5e-5 s, 0.23 % at 2e-3 s),
+    the window a whole number of mesh periods (steady_state), and the steady-state speeds and
+    powers within 2e-5 of the shaft-FMU run's (observed <= 6e-6, the friction loss; the
+    coupling errors of both runs are first order in their steps)."""
+    res, op = in_gear[run], in_gear["op"]
+    ss = dt.steady_state(res, in_gear["assembly"], {"gear": in_gear["gear"]}, WINDOW)
+    ref = dt.steady_state(runs["master"], runs["assembly"], {"gear": runs["gear"]}, WINDOW)
+    assert abs(ss["ratio_error"]) < 1e-5
+    assert ss["omega_motor"] == pytest.approx(op["omega1"], rel=1e-4)
+    assert abs(ss["residual_rel_friction"]) < 1e-3
+    assert ss["P_shaft_damping"] > 0
+    cycles = ss["window"] * ss["omega_motor"] / in_gear["gear"].model.pitch
+    assert cycles == pytest.approx(round(cycles), abs=1e-3) and round(cycles) == 15
+    for key in ("omega_motor", "omega_load", "P_em", "P_load", "P_friction"):
+        assert ss[key] == pytest.approx(ref[key], rel=2e-5), key
+
+
+def test_gear_carrying_its_shafts_libcosim_equals_the_fmpy_master(in_gear):
+    """The same Jacobi order in both importers (libcosim propagates in initialization mode the
+    values the master's start propagates): pointwise within 1e-7 of each signal's range
+    (observed 5e-10, round-off of libcosim's nanosecond clock and the gear's integrator)."""
+    a, c = in_gear["master"], in_gear["libcosim"]
+    np.testing.assert_allclose(a["time"][1:], c["time"], rtol=0, atol=1e-12)
+    for n in _common(a, c):
+        assert np.max(np.abs(a[n][1:] - c[n])) <= 1e-7 * np.ptp(c[n]) + 1e-300, n
+
+
+@pytest.mark.slow
+def test_gear_carrying_its_shafts_is_stable_below_and_unstable_above_its_predicted_limit(fmus):
+    """The predicted limit 5.98e-3 s (docs/drivetrain.md; measured 5.98-6.06e-3 s) from the
+    operating point, the motor 1 % fast, 120 steps: stable at 0.85 h*, growing at 1.25 h*."""
+    params = dt.DrivetrainParameters(step=H_IN_GEAR, shafts="in-gear")
+    asm, _, _ = dt.drivetrain_assembly(fmus["components"], fmus["gear"], params, start="operating-point")
+    inst = [dt.Instance(i.name, i.fmu, {**i.start, "w_start": 1.01 * i.start["w_start"]}) if i.name == "motor" else i
+            for i in asm.instances]
+    asm = dt.Assembly(inst, asm.connections, asm.name)
+    record = ["gear.tau_in", "gear.tau_out", "gear.F_mesh"]
+    for factor, grows in ((0.85, False), (1.25, True)):
+        h = factor * IN_GEAR_LIMIT
+        try:
+            unstable = _grows(dt.simulate(asm, 120 * h, h, record=record), record)
+        except RuntimeError:
+            unstable = True
+        assert unstable == grows, factor
+
+
+def test_gear_carrying_its_shafts_refuses_what_it_cannot_run(fmus):
+    """A step above MAX_STEP_SHAFTS_IN_GEAR, an unknown shaft model and the two-stage gearbox
+    (whose intermediate shaft couples two gear FMUs) are refused, naming the value."""
+    with pytest.raises(ValueError, match=r"step=0\.003 s is too long for shafts='in-gear': at most 0\.002 s"):
+        dt.DrivetrainParameters(step=3e-3, shafts="in-gear")
+    with pytest.raises(ValueError, match=r"shafts='inside'; allowed: fmus, in-gear"):
+        dt.DrivetrainParameters(shafts="inside")
+    with pytest.raises(ValueError, match=r"shafts=<int>; allowed"):
+        dt.DrivetrainParameters(shafts=3)
+    with pytest.raises(ValueError, match=r"shafts='in-gear': the two-stage gearbox has shaft FMUs only"):
+        dt.two_stage_assembly(fmus["components"], fmus["gear"], fmus["gear2"],
+                              dt.DrivetrainParameters(step=1e-3, shafts="in-gear"))
 
 
 # ---------------------------------------------------------------------------- validation
