@@ -303,8 +303,11 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
                 z.write(path, arc)
             for f in source_names:
                 z.write(src / f, f"sources/{f}")
+            # resources stored, not deflated: the mesh tables (the bulk of the FMU, an npz already
+            # compressed) are then unpacked by a copy, which every importer does at every
+            # instantiation (libcosim: 42 ms -> see docs/drivetrain.md, "Examples and benchmarks")
             for f, data in (resources or {}).items():
-                z.writestr(f"resources/{f}", data)
+                z.writestr(f"resources/{f}", data, compress_type=zipfile.ZIP_STORED)
         final = out_dir / f"{name}.fmu"
         os.replace(tmp_fmu, final)
     return final

@@ -35,10 +35,19 @@ Two independent importers run the archive:
 (no archive): the same execution as libcosim's SSP loader builds, so bit for bit the
 results of :func:`run_libcosim` on the assembly's archive. Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
+
+Every libcosim execution here is built and run inside :func:`libcosim_on_one_core`:
+libcosim's fixed-step algorithm steps the slaves on a pool of worker threads, and for
+FMUs whose step takes microseconds the hand-off between cores costs more than the work
+(measured on this project's 2-core machine, the three-FMU drivetrain: 55-80 us per
+communication step with the threads free, 25 us with them on one core; the results are the
+same bits, the order of the FMI calls within a step being libcosim's either way).
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import zipfile
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, tostring
@@ -185,16 +194,22 @@ def run_libcosim(ssp, stop_time: float, step: float, record=None) -> np.ndarray:
     ``'component.variable'`` (default: every Real output of every component), recorded by a
     time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
     """
-    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
-    try:
-        execution = CosimExecution.from_ssp_file(str(Path(ssp).resolve()), step_size=h_ns)
-    except AssertionError as exc:
-        raise RuntimeError(f"libcosim could not load {ssp}: {exc}") from None
+    with libcosim_on_one_core():
+        try:
+            execution = CosimExecution.from_ssp_file(str(Path(ssp).resolve()), step_size=h_ns)
+        except AssertionError as exc:
+            raise RuntimeError(f"libcosim could not load {ssp}: {exc}") from None
+        return _run_ssp_execution(execution, n, h_ns, record)
+
+
+def _run_ssp_execution(execution, n: int, h_ns: int, record) -> np.ndarray:
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
     refs = {}
     for name, idx in index.items():
@@ -221,14 +236,19 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     t_1 ... t_N (the end of each step) and a column per recorded output (default: every Real
     output of every instance).
     """
-    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimSlave import CosimLocalSlave
 
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
-    execution = CosimExecution.from_step_size(h_ns)
+    with libcosim_on_one_core():
+        return _run_assembly(CosimExecution.from_step_size(h_ns), assembly, n, h_ns, record)
+
+
+def _run_assembly(execution, assembly: Assembly, n: int, h_ns: int, record) -> np.ndarray:
+    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
     index, refs = {}, {}
     for inst in assembly.instances:
         idx = execution.add_local_slave(CosimLocalSlave(fmu_path=str(Path(inst.fmu).resolve()),
@@ -272,6 +292,39 @@ def libcosim_steps(stop_time: float, step: float) -> tuple:
     if h_ns <= 0 or abs(h_ns * 1e-9 - step) > 1e-12 * step + 1e-15:
         raise ValueError(f"step={step!r} s is not a whole number of nanoseconds (libcosim's time unit)")
     return int(round(stop_time / step)), h_ns
+
+
+def _current_cpu() -> int | None:
+    """The CPU the calling thread runs on (Linux ``/proc/thread-self/stat``, field 39), or None."""
+    try:
+        with open("/proc/thread-self/stat", encoding="ascii") as f:
+            return int(f.read().rsplit(")", 1)[1].split()[36])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+@contextlib.contextmanager
+def libcosim_on_one_core():
+    """Confine the calling thread, and so the worker threads libcosim starts from it, to the
+    core it runs on (where the OS lets a process set its CPU affinity: Linux); the calling
+    thread's affinity is restored on exit. Elsewhere, or if the affinity cannot be set, a
+    no-op. The core is the current one, not a fixed one, so that parallel sweep workers stay
+    on different cores."""
+    setaffinity = getattr(os, "sched_setaffinity", None)
+    saved = os.sched_getaffinity(0) if setaffinity is not None else None
+    cpu = _current_cpu()
+    pinned = False
+    if saved and len(saved) > 1:
+        try:
+            setaffinity(0, {cpu if cpu in saved else min(saved)})
+            pinned = True
+        except OSError:
+            pass
+    try:
+        yield
+    finally:
+        if pinned:
+            setaffinity(0, saved)
 
 
 def libcosim_run(execution, n: int, h_ns: int, columns: dict) -> np.ndarray:

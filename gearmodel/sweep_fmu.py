@@ -270,7 +270,15 @@ def run_point_libcosim(fmu, point: OperatingPoint, options: SteadyStateOptions =
                        index: int = 0, interrupted=None) -> dict:
     """:func:`gearmodel.sweep_point.run_point` with libcosim as the master (module docstring):
     one CSV row; ``step_s`` and ``simulated_time_s`` are libcosim's (whole nanoseconds).
-    ``interrupted`` is checked after the settling and after every window."""
+    ``interrupted`` is checked after the settling and after every window. The execution runs
+    on the calling thread's core (``gearmodel.ssp.libcosim_on_one_core``)."""
+    from gearmodel.ssp import libcosim_on_one_core
+
+    with libcosim_on_one_core():
+        return _run_point_libcosim(fmu, point, options, index, interrupted)
+
+
+def _run_point_libcosim(fmu, point, options, index, interrupted) -> dict:
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
