@@ -16,7 +16,9 @@ Runners (each an assembly of the same FMUs, same start):
   h = 1.25e-4 s, the step at which its coupling error is at most today's
   (docs/drivetrain.md);
 * the gear FMU carrying both shafts (``shafts="in-gear"``: motor, gear, load; three FMUs),
-  plain Jacobi at h = 1e-3 s, with libcosim and with the fmpy master.
+  plain Jacobi at h = 1e-3 s, with libcosim and with the fmpy master; also over 4 s (the
+  run-up and 3.6 s of steady running), over which the fixed cost of loading the FMUs is spread
+  as in minutes of operation.
 
 Real-time factor = simulated time / wall-clock time (libcosim's convention: > 1 is faster
 than real time). Each round runs every runner once, in turn (interleaved, so that the
@@ -25,9 +27,14 @@ shared machine's load affects all alike); the table shows the median over ``--ru
 and the assembly's design (``drivetrain_assembly``). The FMUs' extraction is cached per
 process (``gearmodel.cosim.unzipped``), so only the first round pays for it. Each runner's
 steady state (last 0.1 s) is printed with it: the speed-ratio error and the power-balance
-residual in % of the friction loss. The last line is one JSON object: ``rtf_libcosim``,
-``rtf_fmpy_master`` (the run-up with the shafts in the gear FMU, libcosim and the fmpy master),
-``rtf_two_stage`` (the two-stage gearbox, fmpy master, resolved feedthrough),
+residual in % of the friction loss (steady_state: over whole mesh periods). A second table
+gives libcosim's stepping alone (its ``simulate_until`` call, ``simulate_libcosim(timings=)``):
+libcosim loads and unloads every FMU per execution (unpacking it into a directory of its own),
+about 30 ms for the three FMUs here, which a 0.4 s run cannot spread. The last line is one
+JSON object: ``rtf_libcosim``, ``rtf_fmpy_master`` (the 0.4 s run-up with the shafts in the gear
+FMU, libcosim and the fmpy master, everything timed), ``rtf_two_stage`` (the two-stage gearbox,
+fmpy master, resolved feedthrough), ``rtf_libcosim_stepping`` (the run-up, libcosim's stepping
+alone), ``rtf_libcosim_4s``, ``rtf_fmpy_master_4s`` (4 s, everything timed),
 ``rtf_libcosim_shaft_fmus``, ``rtf_fmpy_master_shaft_fmus`` (the run-up with shaft FMUs) and every
 runner's figure.
 """
@@ -44,7 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from gearmodel import drivetrain as dt, ssp  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 
-T_RUNUP, T_TWO_STAGE, WINDOW = 0.4, 0.6, 0.1
+T_RUNUP, T_TWO_STAGE, T_LONG, WINDOW = 0.4, 0.6, 4.0, 0.1
 STAGE2 = {"gear": {"z1": 27, "z2": 90, "normal_module": 0.006, "helix_angle": 0.3, "face_width": 0.06},
           "table": {"torque": 3300.0, "n_slices": 32, "n_phase": 128}}   # examples/two_stage_gearbox.py
 H_TODAY, H_FEEDTHROUGH, H_IN_GEAR = 5e-5, 1.25e-4, 1e-3
@@ -83,8 +90,19 @@ def runners(tmp: Path) -> dict:
     out[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (
         T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR))(asm), check)
     out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
-        T_RUNUP, (lambda a: lambda: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR))(asm), check)
+        T_RUNUP, (lambda a: lambda timings: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR, timings=timings))(asm), check)
+    # minutes of operation are what the fixed costs (loading the FMUs) are spread over: the run-up
+    # and T_LONG - T_RUNUP seconds of steady running
+    out[f"run-up + steady, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (
+        T_LONG, (lambda a: lambda: dt.simulate(a, T_LONG, H_IN_GEAR))(asm), check)
+    out[f"run-up + steady, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
+        T_LONG, (lambda a: lambda timings: dt.simulate_libcosim(a, T_LONG, H_IN_GEAR, timings=timings))(asm), check)
     return out
+
+
+def _call(run, timings: dict):
+    """run(timings) for the libcosim runners that report their stepping time, else run()."""
+    return run(timings) if run.__code__.co_argcount == 1 else run()
 
 
 def main():
@@ -95,17 +113,21 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         todo = runners(Path(tmp))
         walls = {name: [] for name in todo}
+        stepping = {name: [] for name in todo}
         checks = {}
         for r in range(rounds):
             for name, (_, run, check) in todo.items():
+                timings = {}
                 t0 = time.perf_counter()
-                res = run()
+                res = _call(run, timings)
                 walls[name].append(time.perf_counter() - t0)
+                if "run_s" in timings:
+                    stepping[name].append(timings["run_s"])
                 if r == 0:
                     checks[name] = check(res)
             print(f"  round {r + 1}/{rounds} done", flush=True)
     print(f"\ndrivetrain co-simulation, native FMUs, median of {rounds} interleaved rounds")
-    print(f"{'runner':>48} {'simulated [s]':>13} {'wall [s]':>9} {'real-time factor':>17} "
+    print(f"{'runner':>56} {'simulated [s]':>13} {'wall [s]':>9} {'real-time factor':>17} "
           f"{'ratio error':>12} {'residual [% of friction]':>25}")
     rtf = {}
     for name, w in walls.items():
@@ -113,14 +135,24 @@ def main():
         m = statistics.median(w)
         rtf[name] = t_sim / m
         ss = checks[name]
-        print(f"{name:>48} {t_sim:>13.2f} {m:>9.3f} {rtf[name]:>17.2f} {ss['ratio_error']:>12.1e} "
+        print(f"{name:>56} {t_sim:>13.2f} {m:>9.3f} {rtf[name]:>17.2f} {ss['ratio_error']:>12.1e} "
               f"{100 * ss['residual_rel_friction']:>25.3f}")
+    print("\nlibcosim's stepping alone (its simulate_until call: initialization and the steps, without "
+          "loading and unloading the FMUs, libcosim's own real-time factor):")
+    rtf_stepping = {}
+    for name, w in stepping.items():
+        if w:
+            rtf_stepping[name] = todo[name][0] / statistics.median(w)
+            print(f"{name:>56} {todo[name][0]:>13.2f} {statistics.median(w):>9.3f} {rtf_stepping[name]:>17.2f}")
     summary = {"rtf_libcosim": rtf[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"],
                "rtf_fmpy_master": rtf[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR:g}"],
                "rtf_two_stage": rtf[f"two-stage, fmpy master, feedthrough, h={H_FEEDTHROUGH:g}"],
                "rtf_libcosim_shaft_fmus": rtf[f"run-up, libcosim, jacobi, h={H_TODAY:g}"],
                "rtf_fmpy_master_shaft_fmus": rtf[f"run-up, fmpy master, feedthrough, h={H_FEEDTHROUGH:g}"],
-               "runners": rtf}
+               "rtf_libcosim_stepping": rtf_stepping[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"],
+               "rtf_libcosim_4s": rtf[f"run-up + steady, libcosim, shafts in gear, h={H_IN_GEAR:g}"],
+               "rtf_fmpy_master_4s": rtf[f"run-up + steady, fmpy master, shafts in gear, h={H_IN_GEAR:g}"],
+               "runners": rtf, "runners_libcosim_stepping": rtf_stepping}
     print(json.dumps(summary))
 
 

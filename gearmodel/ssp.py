@@ -223,7 +223,8 @@ def _run_ssp_execution(execution, n: int, h_ns: int, record) -> np.ndarray:
     return libcosim_run(execution, n, h_ns, {c: refs[c] for c in columns})
 
 
-def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=None) -> np.ndarray:
+def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=None,
+                      timings: dict | None = None) -> np.ndarray:
     """Run ``assembly`` with libcosim's fixed-step algorithm (libcosimpy), the fast master:
     the instances and connections are added to a ``CosimExecution`` directly (no SSP
     archive), the start values set as initial values, and the whole run is one
@@ -234,7 +235,9 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     ``simulate(..., coupling="jacobi")`` (module docstring). ``step`` must be a whole number
     of nanoseconds (libcosim's time unit). Returns a structured array with ``time``
     t_1 ... t_N (the end of each step) and a column per recorded output (default: every Real
-    output of every instance).
+    output of every instance). A ``timings`` dict gets ``run_s``, the wall-clock seconds of the
+    ``simulate_until`` call alone (initialization and the steps: what libcosim's own real-time
+    factor measures), the rest being the loading of the FMUs and the recording.
     """
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
@@ -242,10 +245,10 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
     with libcosim_on_one_core():
-        return _run_assembly(CosimExecution.from_step_size(h_ns), assembly, n, h_ns, record)
+        return _run_assembly(CosimExecution.from_step_size(h_ns), assembly, n, h_ns, record, timings)
 
 
-def _run_assembly(execution, assembly: Assembly, n: int, h_ns: int, record) -> np.ndarray:
+def _run_assembly(execution, assembly: Assembly, n: int, h_ns: int, record, timings) -> np.ndarray:
     from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
     from libcosimpy.CosimSlave import CosimLocalSlave
 
@@ -278,7 +281,7 @@ def _run_assembly(execution, assembly: Assembly, n: int, h_ns: int, record) -> n
     for c in columns:
         if c not in outputs:
             raise ValueError(f"record {c!r} is not an output of the assembly")
-    return libcosim_run(execution, n, h_ns, {c: refs[c][:2] for c in columns})
+    return libcosim_run(execution, n, h_ns, {c: refs[c][:2] for c in columns}, timings)
 
 
 def libcosim_steps(stop_time: float, step: float) -> tuple:
@@ -327,10 +330,13 @@ def libcosim_on_one_core():
             setaffinity(0, saved)
 
 
-def libcosim_run(execution, n: int, h_ns: int, columns: dict) -> np.ndarray:
+def libcosim_run(execution, n: int, h_ns: int, columns: dict, timings: dict | None = None) -> np.ndarray:
     """Run a libcosimpy ``CosimExecution`` for ``n`` steps of ``h_ns`` ns in one
     ``simulate_until`` call, recording ``columns`` (``{name: (slave index, value
-    reference)}``) with a time-series observer; the result as :func:`simulate_libcosim`'s."""
+    reference)}``) with a time-series observer; the result as :func:`simulate_libcosim`'s
+    (``timings`` as there)."""
+    import time
+
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
 
@@ -339,8 +345,11 @@ def libcosim_run(execution, n: int, h_ns: int, columns: dict) -> np.ndarray:
     for idx, ref in columns.values():
         if not observer.start_time_series(idx, ref, CosimVariableType.REAL):
             raise RuntimeError(f"libcosim could not observe slave {idx} variable {ref}")
+    start = time.perf_counter()
     if not execution.simulate_until(n * h_ns):
         raise RuntimeError(f"libcosim failed before t={n * h_ns * 1e-9!r} s: {execution.status()}")
+    if timings is not None:
+        timings["run_s"] = time.perf_counter() - start
     rows = np.empty((n, len(columns) + 1))
     rows[:, 0] = np.arange(1, n + 1) * h_ns * 1e-9
     for j, (name, (idx, ref)) in enumerate(columns.items()):

@@ -329,3 +329,29 @@ def test_table_reader_refuses_forged_gear_scalars(scalar, value, cc, extracted, 
     else:
         assert run.returncode == 3 and "gear scalars" in run.stdout, _show(run)
     assert "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, _show(run)
+
+
+def test_sha256_both_paths_equal_hashlib(cc, work, sanitizer_env):
+    """The FMUs' SHA-256 (resource and FMU-state checks), with the x86 SHA extensions where the
+    CPU has them and the portable code, against Python's hashlib on the same bytes: lengths
+    around the 55/56/64-byte padding boundaries, several blocks and the size of the paper's mesh
+    table. Exact (a digest). Built strict and under the sanitizers."""
+    import hashlib
+
+    src = NATIVE_TESTS.parent.parent / "fmu_src" / "native"
+    exe = work / "sha256_check"
+    proc = _run([*cc, *STRICT, "-Werror", *SANITIZE, "-I", str(src), str(NATIVE_TESTS / "sha256_check.c"),
+                 str(src / "sha256.c"), "-o", str(exe)], timeout=120)
+    assert proc.returncode == 0, _show(proc)
+    lengths = [0, 1, 3, 55, 56, 57, 63, 64, 65, 119, 120, 127, 128, 129, 1000, 4096, 100001, 1654976]
+    run = _run([str(exe), *map(str, lengths)], timeout=120, env=sanitizer_env)
+    assert run.returncode == 0, _show(run)
+    data, x = bytearray(max(lengths)), 12345
+    for i in range(len(data)):
+        x = (x * 1103515245 + 12345) & 0xFFFFFFFF
+        data[i] = (x >> 16) & 0xFF
+    rows = [line.split() for line in run.stdout.splitlines()]
+    assert [int(r[0]) for r in rows] == lengths
+    for n, fast, portable in rows:
+        expected = hashlib.sha256(bytes(data[:int(n)])).hexdigest()
+        assert fast == expected and portable == expected, n

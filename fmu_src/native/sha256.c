@@ -38,26 +38,104 @@ static void compress(uint32_t h[8], const unsigned char block[64]) {
     h[0] += a; h[1] += b; h[2] += c; h[3] += d; h[4] += e; h[5] += f; h[6] += g; h[7] += hh;
 }
 
-void sha256(const unsigned char *data, size_t len, unsigned char digest[SHA256_DIGEST]) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+/* The same compression with the x86 SHA extensions (SHA-NI: sha256rnds2 does two rounds,
+ * sha256msg1/msg2 the message schedule; Intel, "Intel SHA Extensions", 2013), about 6x the
+ * portable code: the FMU hashes its 1.6 MB mesh table at every fmi2Instantiate. The state
+ * is held as the instructions want it, (a, b, e, f) and (c, d, g, h). Used only where CPUID
+ * reports SHA, SSSE3 and SSE4.1 (has_sha_extensions). */
+#include <cpuid.h>
+#include <immintrin.h>
+#define HAVE_SHA_EXTENSIONS 1
+
+__attribute__((target("sha,ssse3,sse4.1"))) static void compress_blocks_sha_ni(uint32_t h[8],
+                                                                                 const unsigned char *data,
+                                                                                 size_t blocks) {
+    const __m128i byte_swap = _mm_set_epi64x(0x0c0d0e0f08090a0bLL, 0x0405060700010203LL);
+    __m128i abcd = _mm_loadu_si128((const __m128i *)(const void *)h);
+    __m128i efgh = _mm_loadu_si128((const __m128i *)(const void *)(h + 4));
+    __m128i cdab = _mm_shuffle_epi32(abcd, 0xB1);
+    __m128i s1 = _mm_shuffle_epi32(efgh, 0x1B);              /* the lanes h g f e */
+    __m128i s0 = _mm_alignr_epi8(cdab, s1, 8);               /* (a, b, e, f) */
+    size_t k;
+    s1 = _mm_blend_epi16(s1, cdab, 0xF0);                    /* (c, d, g, h) */
+    for (k = 0; k < blocks; k++, data += 64) {
+        __m128i w[4], msg, save0 = s0, save1 = s1;
+        int g;
+        for (g = 0; g < 16; g++) {
+            if (g < 4) {
+                w[g] = _mm_shuffle_epi8(_mm_loadu_si128((const __m128i *)(const void *)(data + 16 * g)), byte_swap);
+            } else {   /* W[t] = s1(W[t-2]) + W[t-7] + s0(W[t-15]) + W[t-16], four words at a time */
+                __m128i t = _mm_sha256msg1_epu32(w[g % 4], w[(g + 1) % 4]);
+                t = _mm_add_epi32(t, _mm_alignr_epi8(w[(g + 3) % 4], w[(g + 2) % 4], 4));
+                w[g % 4] = _mm_sha256msg2_epu32(t, w[(g + 3) % 4]);
+            }
+            msg = _mm_add_epi32(w[g % 4], _mm_loadu_si128((const __m128i *)(const void *)(K + 4 * g)));
+            s1 = _mm_sha256rnds2_epu32(s1, s0, msg);
+            s0 = _mm_sha256rnds2_epu32(s0, s1, _mm_shuffle_epi32(msg, 0x0E));
+        }
+        s0 = _mm_add_epi32(s0, save0);
+        s1 = _mm_add_epi32(s1, save1);
+    }
+    {
+        __m128i feba = _mm_shuffle_epi32(s0, 0x1B);
+        __m128i dchg = _mm_shuffle_epi32(s1, 0xB1);
+        _mm_storeu_si128((__m128i *)(void *)h, _mm_blend_epi16(feba, dchg, 0xF0));
+        _mm_storeu_si128((__m128i *)(void *)(h + 4), _mm_alignr_epi8(dchg, feba, 8));
+    }
+}
+
+static int has_sha_extensions(void) {
+    unsigned int a, b, c, d;
+    if (!__get_cpuid(1, &a, &b, &c, &d) || !(c & (1u << 9)) || !(c & (1u << 19))) return 0;   /* SSSE3, SSE4.1 */
+    if (__get_cpuid_max(0, NULL) < 7) return 0;
+    __cpuid_count(7, 0, a, b, c, d);
+    return (b >> 29) & 1u;                                                                     /* SHA */
+}
+#endif
+
+/* The message blocks of data, portable code or (use_extensions and where available) SHA-NI. */
+static void compress_blocks(uint32_t h[8], const unsigned char *data, size_t blocks, int use_extensions) {
+    size_t i;
+#ifdef HAVE_SHA_EXTENSIONS
+    if (use_extensions && has_sha_extensions()) {
+        compress_blocks_sha_ni(h, data, blocks);
+        return;
+    }
+#else
+    (void)use_extensions;
+#endif
+    for (i = 0; i < blocks; i++) compress(h, data + 64 * i);
+}
+
+static void sha256_with(const unsigned char *data, size_t len, unsigned char digest[SHA256_DIGEST],
+                        int use_extensions) {
     uint32_t h[8] = {0x6a09e667u, 0xbb67ae85u, 0x3c6ef372u, 0xa54ff53au,
                      0x510e527fu, 0x9b05688cu, 0x1f83d9abu, 0x5be0cd19u};
     unsigned char tail[128];
     size_t full = len / 64, rest = len % 64, i, n;
     uint64_t bits = (uint64_t)len * 8u;
-    for (i = 0; i < full; i++) compress(h, data + 64 * i);
+    compress_blocks(h, data, full, use_extensions);
     memset(tail, 0, sizeof tail);
     if (rest > 0) memcpy(tail, data + 64 * full, rest);
     tail[rest] = 0x80;
     n = rest + 1 + 8 <= 64 ? 64 : 128;
     for (i = 0; i < 8; i++) tail[n - 1 - i] = (unsigned char)(bits >> (8 * i));
-    compress(h, tail);
-    if (n == 128) compress(h, tail + 64);
+    compress_blocks(h, tail, n / 64, use_extensions);
     for (i = 0; i < 8; i++) {
         digest[4 * i] = (unsigned char)(h[i] >> 24);
         digest[4 * i + 1] = (unsigned char)(h[i] >> 16);
         digest[4 * i + 2] = (unsigned char)(h[i] >> 8);
         digest[4 * i + 3] = (unsigned char)h[i];
     }
+}
+
+void sha256(const unsigned char *data, size_t len, unsigned char digest[SHA256_DIGEST]) {
+    sha256_with(data, len, digest, 1);
+}
+
+void sha256_portable(const unsigned char *data, size_t len, unsigned char digest[SHA256_DIGEST]) {
+    sha256_with(data, len, digest, 0);
 }
 
 void sha256_hex(const unsigned char digest[SHA256_DIGEST], char hex[2 * SHA256_DIGEST + 1]) {
