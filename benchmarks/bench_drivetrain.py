@@ -16,7 +16,8 @@ Runners (each an assembly of the same FMUs, same start):
   h = 1.25e-4 s, the step at which its coupling error is at most today's
   (docs/drivetrain.md);
 * the gear FMU carrying both shafts (``shafts="in-gear"``: motor, gear, load; three FMUs),
-  plain Jacobi at h = 1e-3 s, with libcosim and with the fmpy master; also over 4 s (the
+  plain Jacobi at h = 1e-3 s and 2.5e-4 s (the accuracy of a run-up transient,
+  docs/drivetrain.md), with libcosim and with the fmpy master; also over 4 s (the
   run-up and 3.6 s of steady running), over which the fixed cost of loading the FMUs is spread
   as in minutes of operation.
 
@@ -54,7 +55,7 @@ from gearmodel.fmu_build import build_fmu  # noqa: E402
 T_RUNUP, T_TWO_STAGE, T_LONG, WINDOW = 0.4, 0.6, 4.0, 0.1
 STAGE2 = {"gear": {"z1": 27, "z2": 90, "normal_module": 0.006, "helix_angle": 0.3, "face_width": 0.06},
           "table": {"torque": 3300.0, "n_slices": 32, "n_phase": 128}}   # examples/two_stage_gearbox.py
-H_TODAY, H_FEEDTHROUGH, H_IN_GEAR = 5e-5, 1.25e-4, 1e-3
+H_TODAY, H_FEEDTHROUGH, H_IN_GEAR, H_IN_GEAR_FINE = 5e-5, 1.25e-4, 1e-3, 2.5e-4
 
 
 def runners(tmp: Path) -> dict:
@@ -91,6 +92,15 @@ def runners(tmp: Path) -> dict:
         T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR))(asm), check)
     out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
         T_RUNUP, (lambda a: lambda timings: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR, timings=timings))(asm), check)
+    # the step at which a violent run-up is followed to about 3 % (docs/drivetrain.md, "Accuracy")
+    fine = dt.DrivetrainParameters(step=H_IN_GEAR_FINE, shafts="in-gear")
+    asm_f, _, info_f = dt.drivetrain_assembly(components, gear, fine)
+    check_f = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm_f, info_f)
+    out[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR_FINE:g}"] = (
+        T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR_FINE))(asm_f), check_f)
+    out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR_FINE:g}"] = (
+        T_RUNUP, (lambda a: lambda timings: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR_FINE, timings=timings))(asm_f),
+        check_f)
     # minutes of operation are what the fixed costs (loading the FMUs) are spread over: the run-up
     # and T_LONG - T_RUNUP seconds of steady running
     out[f"run-up + steady, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (

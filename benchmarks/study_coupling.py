@@ -29,7 +29,10 @@ Measurement: the FMU drivetrain with :func:`gearmodel.cosim.simulate` at step h 
 unstable if a step fails (contact loss, non-finite values) or the oscillation of the shaft
 torques and the mesh force about their means grows (its largest amplitude over the last
 quarter of the run exceeds 1.3 times that over the second quarter); h* by bisection between
-a stable and an unstable step to 2 %.
+a stable and an unstable step to 2 %. With the shafts in the gear FMU ("gear-carries-shafts":
+``DrivetrainParameters(shafts="in-gear")``, motor, gear and load, plain Jacobi) the run is
+IN_GEAR_STEPS steps long and the oscillation watched is that of the gear FMU's shaft torques
+tau_in, tau_out and its mesh force.
 
 Prints a table (setting, coupling, predicted h*, closed-form shaft-mode h*, measured
 interval) and, as its last line, one JSON object.

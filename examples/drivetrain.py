@@ -1,6 +1,8 @@
 """Drivetrain co-simulation: induction motor -> input shaft -> gear FMU -> output shaft -> load,
 run up from rest, two ways: the library's fixed-step master on fmpy, and an SSP archive of
-the same assembly run by fmpy.ssp and by libcosim.
+the same assembly run by fmpy.ssp and by libcosim; then the same drivetrain with the shafts
+carried by the gear FMU (three FMUs) at a 20x longer communication step, with libcosim and
+the master.
 
     python examples/drivetrain.py [--out DIR] [--time SECONDS]
 
@@ -81,6 +83,25 @@ def main():
               f"tooth friction {ss['P_friction']:.3f} W (quasi-static {op['P_friction_quasi_static']:.3f} W), "
               f"residual {ss['residual']:.3f} W = {100 * ss['residual_rel_friction']:.2f} % of the friction loss")
 
+    # the shafts in the gear FMU: motor, gear, load; stable to ~6e-3 s, run at 1e-3 s
+    fast = dt.DrivetrainParameters(step=1e-3, shafts="in-gear")
+    asm3, _, info3 = dt.drivetrain_assembly(components, gear, fast)
+    runs3 = {}
+    for label, run in (("master", lambda: dt.simulate(asm3, T, fast.step)),
+                       ("libcosim", lambda: dt.simulate_libcosim(asm3, T, fast.step))):
+        t0 = time.perf_counter()
+        runs3[label] = run()
+        wall = time.perf_counter() - t0
+        ss = dt.steady_state(runs3[label], asm3, {"gear": info3}, window=0.1)
+        print(f"shafts in the gear FMU, {label}, h = {fast.step:g} s: real-time factor {T / wall:.1f}, speed ratio "
+              f"error {ss['ratio_error']:.1e}, residual {100 * ss['residual_rel_friction']:.3f} % of the friction loss")
+    k = int(round(fast.step / h))
+    worst = {n: np.max(np.abs(runs3["master"][a][1:] - master[b][k::k])) / np.ptp(master[b])
+             for n, a, b in (("motor speed", "motor.w", "motor.w"), ("T1", "gear.tau_in", "shaft_in.tau"),
+                             ("mesh force", "gear.F_mesh", "gear.F_mesh"))}
+    print("  its largest difference from the shaft-FMU run during the run-up (first-order coupling error): "
+          + ", ".join(f"{n} {100 * v:.1f} %" for n, v in worst.items()) + " of the range")
+
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -91,6 +112,7 @@ def main():
     ax[0].plot(t, master["gear.omega1"], lw=0.7, label="pinion")
     ax[0].plot(t, master["gear.omega2"] * info.ratio, label="gear x i")
     ax[0].plot(t, master["load.w"] * info.ratio, "--", label="load x i")
+    ax[0].plot(runs3["master"]["time"], runs3["master"]["motor.w"], ":", label="motor, shafts in gear FMU, h = 1 ms")
     ax[0].set_ylabel("speed [rad/s]")
     ax[1].plot(t, master["motor.tau_em"], label="motor (electromagnetic)")
     ax[1].plot(t, master["shaft_in.tau"], label="input shaft = T1")

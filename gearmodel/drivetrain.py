@@ -23,6 +23,12 @@ give torques::
     gear.theta1,omega1 ──> shaft_in.phi_b,w_b
     gear.theta2,omega2 ──> shaft_out.phi_a,w_a   shaft_out.tau ──> gear.T2, load.tau
     load.phi,w ──> shaft_out.phi_b,w_b
+
+or, with the shafts carried by the gear FMU (``DrivetrainParameters(shafts="in-gear")``), the
+gear pair is angle-and-speed in, torque out at its shafts' far ends::
+
+    motor.phi,w ──> gear.phi_in,w_in     gear.tau_in ──> motor.tau
+    load.phi,w ──> gear.phi_out,w_out    gear.tau_out ──> load.tau
 """
 from __future__ import annotations
 
@@ -119,8 +125,10 @@ MAX_ROTOR_INTERNAL_STEP = 1.25e-5
 SHAFT_MODELS = ("fmus", "in-gear")
 #: Longest communication step [s] of a drivetrain whose gear FMU carries its shafts: what is left
 #: to the explicit coupling is the motor's and the load's rotor on a torque held over the step
-#: (docs/drivetrain.md, "Stability of the coupling": predicted limit 6e-3 s for the default
-#: drivetrain, measured stable at 2e-3 s from rest); 2e-3 s keeps a factor of about 2.
+#: (docs/drivetrain.md, "Stability of the coupling": limit predicted 5.98e-3 s and measured
+#: 5.98-6.06e-3 s for the default shafts, 3.90e-3 / 4.00-4.06e-3 s with the input shaft's
+#: damping at 1 N m s/rad); 2e-3 s keeps a factor of 2 to the lower. Accuracy, not stability,
+#: chooses the step below it (the coupling error is first order in h, docs/drivetrain.md).
 MAX_STEP_SHAFTS_IN_GEAR = 2e-3
 
 
@@ -214,7 +222,11 @@ class DrivetrainParameters:
     the mesh mode, and a damper torque fed back one step late excites it. ``coupling`` is the
     coupling order the assembly is meant for (:data:`gearmodel.cosim.COUPLINGS`; pass it on
     to :func:`simulate`): ``"jacobi-feedthrough"`` needs only d >= k h and no f_max condition
-    and is stable and accurate at a 2.5x longer step (docs/drivetrain.md).
+    and is stable and accurate at a 2.5x longer step (docs/drivetrain.md). ``shafts`` is
+    where the shafts are (:data:`SHAFT_MODELS`): ``"fmus"``, a spring-damper FMU each;
+    ``"in-gear"``, carried by the gear FMU, which integrates them with the mesh, so that the
+    motor and the load couple to it directly (three FMUs, any coupling order, libcosim's too):
+    stable up to about 6e-3 s, the step limited to :data:`MAX_STEP_SHAFTS_IN_GEAR`.
     """
 
     omega1: float = PAPER_SPEED
