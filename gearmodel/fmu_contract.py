@@ -205,7 +205,7 @@ HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bendin
     _out("contact_state", "1", "flanks in contact: 1 drive, 0 none (inside the backlash), -1 coast", type="Integer"),
     # the shafts carried by the pair (appended: the value references above must not move); all 0: no shafts
     _par("k_shaft_in", "N.m/rad", "input-shaft torsional stiffness between the far end (phi_in) and the pinion "
-         "(0: no shaft; T1 drives the pinion)", 0.0, lo=0.0, hi=1e10, lo_open=False),
+         "(0 with d_shaft_in 0: no shaft; T1 acts on the pinion either way)", 0.0, lo=0.0, hi=1e10, lo_open=False),
     _par("d_shaft_in", "N.m.s/rad", "input-shaft torsional damping", 0.0, lo=0.0, hi=1e8, lo_open=False),
     _par("k_shaft_out", "N.m/rad", "output-shaft torsional stiffness between the gear and the far end (phi_out) "
          "(0: no shaft)", 0.0, lo=0.0, hi=1e10, lo_open=False),
@@ -216,10 +216,13 @@ HELICAL_GEAR_PAIR = Contract("HelicalGearPair", "helical gear pair, 6-DOF bendin
     _in("phi_out", "rad", "angle of the output shaft's far end (e.g. the load), extrapolated at w_out from the time "
         "it was set", 0.0, lo=-1e12, hi=1e12),
     _in("w_out", "rad/s", "speed of the output shaft's far end", 0.0, lo=-1e6, hi=1e6),
+    # both torques depend on all four far-end inputs: setting any of them restarts the one
+    # extrapolation clock (the far ends' age) of all four
     _out("tau_in", "N.m", "input-shaft torque on the pinion, k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - "
-         "omega1), with the far end extrapolated to the output's time", ("phi_in", "w_in")),
+         "omega1), with the far end extrapolated to the output's time", ("phi_in", "w_in", "phi_out", "w_out")),
     _out("tau_out", "N.m", "output-shaft torque the gear delivers to the far end, k_shaft_out (theta2 - phi_out) + "
-         "d_shaft_out (omega2 - w_out), with the far end extrapolated to the output's time", ("phi_out", "w_out")),
+         "d_shaft_out (omega2 - w_out), with the far end extrapolated to the output's time",
+         ("phi_in", "w_in", "phi_out", "w_out")),
 ))
 
 #: Gear-pair outputs read from the library's state vector: name -> index in

@@ -104,7 +104,9 @@ def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0, far
     T1 + k_shaft_in (phi_in - theta1) + d_shaft_in (w_in - omega1) of the input shaft twisted
     by its far end ``far_ends`` = (phi_in, w_in, phi_out, w_out) at the start (None: zeros;
     :func:`shaft_input_torque`); the gear side is as without shafts (a consistent start has
-    phi_out = theta2 - T2 / k_shaft_out, w_out = the gear's speed: the host's choice).
+    the output shaft carry the rest of the quasi-static load torque T2_qs, phi_out = theta2 -
+    (T2_qs - T2) / k_shaft_out with T2 the gear's own torque input, and w_out = the gear's
+    speed: the host's choice).
     """
     pm = as_prepared(table, params)
     p = pm.params
