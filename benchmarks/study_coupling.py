@@ -30,7 +30,10 @@ unstable if a step fails (contact loss, non-finite values) or the oscillation of
 torques and the mesh force about their means grows (its largest amplitude over the last
 quarter of the run exceeds 1.3 times that over the second quarter); h* by bisection between
 a stable and an unstable step to 2 %. With the shafts in the gear FMU ("gear-carries-shafts":
-``DrivetrainParameters(shafts="in-gear")``, motor, gear and load, plain Jacobi) the run is
+``DrivetrainParameters(shafts="in-gear")``, motor, gear and load, plain Jacobi; the rotors
+extrapolate their torque input linearly from its last two values, as that assembly sets them,
+and the prediction advances them exactly for that affine input; "gear-carries-shafts-held":
+the same with the torque held) the run is
 IN_GEAR_STEPS steps long and the oscillation watched is that of the gear FMU's shaft torques
 tau_in, tau_out and its mesh force.
 
@@ -54,7 +57,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from gearmodel import drivetrain as dt, dynamics  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 
-SCHEMES = ("jacobi", "jacobi-feedthrough", "gear-carries-shafts")
+SCHEMES = ("jacobi", "jacobi-feedthrough", "gear-carries-shafts", "gear-carries-shafts-held")
 RUN_TIME = 0.08      # s of simulated time per measured step (>= 10 periods of the slowest shaft mode)
 #: Steps per measured run with the shafts in the gear FMU: near its limit (~6e-3 s) RUN_TIME would
 #: be only 13 steps, too few to see a growth of the step map's slowest-decaying mode.
@@ -123,7 +126,7 @@ def coupling_map(lin: dict, h: float, scheme: str) -> np.ndarray:
             return phi + gam @ s @ c
         # torques read after the step from the shafts' inputs of t_n: one step stale
         return np.block([[phi, gam @ s @ c], [np.eye(16), np.zeros((16, 16))]])
-    # gear-carries-shafts: gear + both shaft springs integrated together, far-end angles affine
+    # gear-carries-shafts(-held): gear + both shaft springs integrated together, far-end angles affine
     # over the step (phi(t) = phi_n + w_n (t - t_n), w held); the motor and the load get the
     # shaft torques the gear FMU outputs after its step (evaluated with the extrapolated far
     # ends at t_{n+1}), held over the next step (libcosim's Jacobi order)
@@ -157,7 +160,21 @@ def coupling_map(lin: dict, h: float, scheme: str) -> np.ndarray:
     tin = ki * (rnext[0] - gear_next[2]) + di * (rnext[1] - gear_next[8])
     tout = ko * (gear_next[5] - rnext[2]) + do * (gear_next[11] - rnext[3])
     z[16], z[17] = tin, tout
-    return z
+    if scheme == "gear-carries-shafts-held":
+        return z
+    # the rotors extrapolate their torque input (input_extrapolation = 1, as the drivetrain
+    # assembly sets it): tau(t) = tau_n + (tau_n - tau_{n-1}) t / h, exact for that affine input;
+    # the state gains the previous step's torques
+    pm_, g0m, g1m = _affine(am, bm, h)
+    pl_, g0l, g1l = _affine(al, bl, h)
+    e = np.zeros((20, 20))
+    e[:18, :18] = z
+    e[:2, :] = 0.0
+    e[:2, :2], e[:2, 16], e[:2, 18] = pm_, (g0m + g1m / h)[:, 0], (-g1m / h)[:, 0]
+    e[14:16, :] = 0.0
+    e[14:16, 14:16], e[14:16, 17], e[14:16, 19] = pl_, (g0l + g1l / h)[:, 0], (-g1l / h)[:, 0]
+    e[18, 16] = e[19, 17] = 1.0
+    return e
 
 
 def spectral_radius(lin: dict, h: float, scheme: str) -> float:
@@ -209,10 +226,17 @@ def _perturbed(assembly: dt.Assembly, factor: float) -> dt.Assembly:
     return dt.Assembly(inst, assembly.connections, assembly.name)
 
 
+def _without_extrapolation(assembly: dt.Assembly) -> dt.Assembly:
+    """The assembly with its rotors holding their torque input (input_extrapolation 0)."""
+    inst = [dt.Instance(i.name, i.fmu, {**i.start, "input_extrapolation": 0.0}) if "input_extrapolation" in i.start
+            else i for i in assembly.instances]
+    return dt.Assembly(inst, assembly.connections, assembly.name)
+
+
 def measured_unstable(assembly: dt.Assembly, h: float, coupling: str) -> bool:
     """Whether the run at step h fails or its oscillation grows; with the shafts in the gear FMU
     (three FMUs, plain Jacobi) the run is IN_GEAR_STEPS steps long, at least RUN_TIME."""
-    in_gear = coupling == "gear-carries-shafts"
+    in_gear = coupling.startswith("gear-carries-shafts")
     record = ["gear.tau_in", "gear.tau_out", "gear.F_mesh"] if in_gear else \
         ["shaft_in.tau", "shaft_out.tau", "gear.F_mesh"]
     run_time = max(RUN_TIME, IN_GEAR_STEPS * h) if in_gear else RUN_TIME
@@ -262,11 +286,13 @@ def main():
             in_gear, _, _ = dt.drivetrain_assembly(components, gear, dt.DrivetrainParameters(
                 input_shaft=shaft, step=1e-3, shafts="in-gear"), start="operating-point")
             in_gear = _perturbed(in_gear, 1.01)
+            held = _without_extrapolation(in_gear)
             for scheme in SCHEMES:
                 pred = predicted_limit(lin, scheme)
                 closed = shaft_mode_limit(shaft.k, shaft.d, params.motor.J, j_gear, scheme) \
-                    if scheme != "gear-carries-shafts" else math.nan
-                meas = measured_limit(in_gear if scheme == "gear-carries-shafts" else assembly, scheme, pred)
+                    if not scheme.startswith("gear-carries-shafts") else math.nan
+                target = {"gear-carries-shafts": in_gear, "gear-carries-shafts-held": held}.get(scheme, assembly)
+                meas = measured_limit(target, scheme, pred)
                 rows.append((label, scheme, pred, closed, meas))
                 key = f"{'default' if label.startswith('default') else 'light'}_{scheme.replace('-', '_')}"
                 out[f"{key}_predicted_s"] = pred

@@ -124,11 +124,11 @@ MAX_ROTOR_INTERNAL_STEP = 1.25e-5
 #: which integrates them exactly with the mesh: the motor and the load couple to it directly.
 SHAFT_MODELS = ("fmus", "in-gear")
 #: Longest communication step [s] of a drivetrain whose gear FMU carries its shafts: what is left
-#: to the explicit coupling is the motor's and the load's rotor on a torque held over the step
-#: (docs/drivetrain.md, "Stability of the coupling": limit predicted 5.98e-3 s and measured
-#: 5.98-6.06e-3 s for the default shafts, 3.90e-3 / 4.00-4.06e-3 s with the input shaft's
-#: damping at 1 N m s/rad); 2e-3 s keeps a factor of 2 to the lower. Accuracy, not stability,
-#: chooses the step below it (the coupling error is first order in h, docs/drivetrain.md).
+#: to the explicit coupling is the motor's and the load's rotor on the shaft torque, which they
+#: extrapolate over the step (docs/drivetrain.md, "The gear pair carries its shafts": limit
+#: predicted 5.68e-3 s and measured 5.68-5.75e-3 s for the default shafts, 3.24e-3 /
+#: 3.24-3.28e-3 s with the input shaft's damping at 1 N m s/rad); 2e-3 s keeps a factor of 1.6
+#: to the lower. Accuracy, not stability, chooses the step below it (docs/drivetrain.md).
 MAX_STEP_SHAFTS_IN_GEAR = 2e-3
 
 
@@ -410,9 +410,13 @@ def _shafts_in_gear_assembly(components: dict, gear_fmu, params: DrivetrainParam
     phi_out = g0["theta2"] - t2 / params.output_shaft.k
     g_start["phi_out"] = phi_out
     instances = (
-        Instance("motor", components["InductionMotor"], _motor_start(params, op, phi_in, w1)),
+        # the rotors extrapolate the shaft torque over the step (second-order coupling: the
+        # run-up's torque errors about 4x smaller at 1e-3 s; docs/drivetrain.md)
+        Instance("motor", components["InductionMotor"],
+                 {**_motor_start(params, op, phi_in, w1), "input_extrapolation": 1.0}),
         Instance("gear", gear_fmu, g_start),
-        Instance("load", components["InertiaLoad"], _load_start(params, op, phi_out, wl)),
+        Instance("load", components["InertiaLoad"],
+                 {**_load_start(params, op, phi_out, wl), "input_extrapolation": 1.0}),
     )
     connections = [("motor.phi", "gear.phi_in"), ("motor.w", "gear.w_in"), ("gear.tau_in", "motor.tau"),
                    ("load.phi", "gear.phi_out"), ("load.w", "gear.w_out"), ("gear.tau_out", "load.tau")]

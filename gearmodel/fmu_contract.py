@@ -253,6 +253,10 @@ INDUCTION_MOTOR = Contract("InductionMotor", "induction motor rotor on a Kloss t
     _out("w", "rad/s", "rotor speed"),
     _out("tau_em", "N.m", "electromagnetic torque (Kloss curve at the rotor speed)"),
     _out("P_em", "W", "mechanical power of the electromagnetic torque, tau_em * w"),
+    # appended: the value references above must not move
+    _par("input_extrapolation", "1", "0: the input torque held over a communication step; 1: extrapolated "
+         "linearly from its last two values, tau_n + (tau_n - tau_n-1) (t - t_n) / h_n-1 (a second-order "
+         "coupling; held on the first step after initialization)", 0.0, 0.0, 1.0, lo_open=False, hi_open=False),
 ))
 
 TORSIONAL_SPRING_DAMPER = Contract("TorsionalSpringDamper", "shaft or coupling as a torsional spring-damper", (
@@ -281,6 +285,10 @@ INERTIA_LOAD = Contract("InertiaLoad", "driven inertia with viscous and quadrati
     _out("w", "rad/s", "speed"),
     _out("tau_load", "N.m", "load torque of the driven machine, k_v w + k_q w |w|"),
     _out("P_load", "W", "power absorbed by the driven machine, tau_load * w"),
+    # appended: the value references above must not move
+    _par("input_extrapolation", "1", "0: the input torque held over a communication step; 1: extrapolated "
+         "linearly from its last two values, tau_n + (tau_n - tau_n-1) (t - t_n) / h_n-1 (a second-order "
+         "coupling; held on the first step after initialization)", 0.0, 0.0, 1.0, lo_open=False, hi_open=False),
 ))
 
 #: Every FMU the project builds, by model name.

@@ -105,6 +105,50 @@ def test_motor_and_load_integrate_their_equations(fmus):
     np.testing.assert_allclose(res["load.P_load"], res["load.tau_load"] * res["load.w"], rtol=1e-12)
 
 
+def test_rotor_extrapolates_its_torque_input(fmus):
+    """input_extrapolation = 1: the load FMU driven by a torque ramp tau_n = a + b t_n set at
+    each communication point (h = 1e-3 s) holds tau_0 over the first step (no history) and then
+    applies tau_n + (tau_n - tau_n-1)(t - t_n)/h, which is the ramp itself: against solve_ivp of
+    J w' = tau(t) - k_v w - k_q w|w| with that input (DOP853, rtol 1e-11) to 1e-7 relative, as
+    test_motor_and_load_integrate_their_equations. With the torque held (0) the error is the
+    ramp's lag (observed 9e-12 against 2.5e-2 held, native FMU). A value other than
+    0 or 1 fails initialization naming it."""
+    a, b, h, n = 100.0, 4e4, 1e-3, 50
+    load = {"J": 5.0, "k_v": 20.0, "k_q": 36.0, "phi_start": 0.1, "w_start": 1.0, "max_internal_step": 2.5e-6}
+
+    def tau(t):
+        return a if t < h else a + b * t
+
+    ref = solve_ivp(lambda t, x: [x[1], (tau(t) - 20.0 * x[1] - 36.0 * x[1] * abs(x[1])) / 5.0], (0, n * h),
+                    [0.1, 1.0], t_eval=np.arange(1, n + 1) * h, rtol=1e-11, atol=1e-12, method="DOP853",
+                    first_step=1e-6, max_step=h / 4)
+    errors = {}
+    for extrapolation in (1.0, 0.0):
+        slave, vr, _ = _component(fmus, "InertiaLoad", f"ramp{int(extrapolation)}")
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        for k, v in {**load, "input_extrapolation": extrapolation}.items():
+            slave.setReal([vr[k]], [v])
+        slave.exitInitializationMode()
+        w = []
+        for k in range(n):
+            slave.setReal([vr["tau"]], [a + b * k * h])
+            slave.doStep(k * h, h)
+            w.append(slave.getReal([vr["w"]])[0])
+        slave.terminate()
+        slave.freeInstance()
+        errors[extrapolation] = np.max(np.abs(np.array(w) - ref.y[1]) / np.abs(ref.y[1]))
+    assert errors[1.0] <= 1e-7 and errors[0.0] > 1e-3, errors
+    slave, vr, messages = _component(fmus, "InductionMotor", "bad")
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.setReal([vr["input_extrapolation"]], [0.5])
+    slave.exitInitializationMode()    # pythonfmu: a failed initialization reads NaN, then discards
+    assert any("initialization failed" in m and "input_extrapolation=0.5 must be 0" in m for _, m in messages)
+    _component_discard(slave, 0.0, 1e-3)
+    slave.freeInstance()
+
+
 def test_shaft_torque_follows_its_inputs_directly(fmus):
     """tau = k (phi_a - phi_b - phi_rel0) + d (w_a - w_b), exact up to round-off (1e-12
     relative). Direct feedthrough: at t_0 the master's propagation gives the torque of the
@@ -364,7 +408,7 @@ def test_feedthrough_coupling_at_a_longer_step_keeps_the_steady_state_physics(fm
 
 # ---------------------------------------------------------------------------- shafts in the gear FMU
 H_IN_GEAR = 1e-3   # s: 20 x today's step (docs/drivetrain.md: limit 6.0e-3 s, accuracy)
-IN_GEAR_LIMIT = 5.98e-3   # s: the predicted limit (benchmarks/study_coupling.py, gear-carries-shafts)
+IN_GEAR_LIMIT = 5.68e-3   # s: the predicted limit (benchmarks/study_coupling.py, gear-carries-shafts)
 
 
 @pytest.fixture(scope="session")
@@ -396,10 +440,10 @@ def test_gear_carrying_its_shafts_keeps_the_steady_state_physics(in_gear, runs, 
     """The run-up from rest at 1e-3 s (20 x today's step; with shaft FMUs Jacobi is unstable
     above 7.4e-5 s): the speed ratio as in test_steady_state_speed_ratio_and_power_balance
     (tolerance 1e-5), the power balance to 0.1 % of the friction loss (the issue's bound;
-    observed 0.039 % at this step, 0.014 % for the shaft-FMU run at 5e-5 s, 0.23 % at 2e-3 s),
+    observed 0.028 % at this step, 0.014 % for the shaft-FMU run at 5e-5 s, 0.45 % at 2e-3 s),
     the window a whole number of mesh periods (steady_state), and the steady-state speeds and
-    powers within 2e-5 of the shaft-FMU run's (observed <= 6e-6, the friction loss; the
-    coupling errors of both runs are first order in their steps)."""
+    powers within 2e-5 of the shaft-FMU run's (observed <= 1.2e-5, the friction loss; both
+    runs carry their coupling's error)."""
     res, op = in_gear[run], in_gear["op"]
     ss = dt.steady_state(res, in_gear["assembly"], {"gear": in_gear["gear"]}, WINDOW)
     ref = dt.steady_state(runs["master"], runs["assembly"], {"gear": runs["gear"]}, WINDOW)
@@ -425,8 +469,9 @@ def test_gear_carrying_its_shafts_libcosim_equals_the_fmpy_master(in_gear):
 
 @pytest.mark.slow
 def test_gear_carrying_its_shafts_is_stable_below_and_unstable_above_its_predicted_limit(fmus):
-    """The predicted limit 5.98e-3 s (docs/drivetrain.md; measured 5.98-6.06e-3 s) from the
-    operating point, the motor 1 % fast, 120 steps: stable at 0.85 h*, growing at 1.25 h*."""
+    """The predicted limit 5.68e-3 s (the rotors extrapolating their torque input, as the
+    assembly sets them; docs/drivetrain.md; measured 5.68-5.75e-3 s) from the operating point,
+    the motor 1 % fast, 120 steps: stable at 0.85 h*, growing at 1.25 h*."""
     params = dt.DrivetrainParameters(step=H_IN_GEAR, shafts="in-gear")
     asm, _, _ = dt.drivetrain_assembly(fmus["components"], fmus["gear"], params, start="operating-point")
     inst = [dt.Instance(i.name, i.fmu, {**i.start, "w_start": 1.01 * i.start["w_start"]}) if i.name == "motor" else i

@@ -321,14 +321,17 @@ def test_readme_variable_table_follows_the_contract():
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("shafts, step", [("fmus", 5e-5), ("in-gear", 1e-3)])
 def test_drivetrain_of_native_fmus_equals_the_pythonfmu_drivetrain(native_fmu, native_components, pythonfmu_paper,
-                                                                   tmp_path):
+                                                                   tmp_path, shafts, step):
     """Motor - shaft - gear pair - shaft - load on the library's fmpy master, once with the
     pythonfmu FMUs and once with the native ones, 0.1 s of the run-up at the drivetrain's
     step: the same trajectories to 1e-8 of each signal's range (measured 6e-10: the stiff
-    coupled run-up damps the stepper's round-off instead of accumulating it)."""
+    coupled run-up damps the stepper's round-off instead of accumulating it). Also with the
+    shafts in the gear FMU at 1e-3 s, where the rotors extrapolate their torque input (the C
+    and Python rotors' affine-input RK4) and the gear integrates the shafts."""
     from gearmodel import drivetrain as dt
-    params = dt.DrivetrainParameters()
+    params = dt.DrivetrainParameters(step=step, shafts=shafts)
     runs = {}
     for label, comps, gear in (("python", dt.build_component_fmus(tmp_path, backend="pythonfmu"), pythonfmu_paper),
                                ("native", native_components, native_fmu)):

@@ -54,6 +54,55 @@ def rk4(f, x, h, n):
     return x
 
 
+def rk4_input(f, x, u, rate, h, n):
+    """``n`` classical Runge-Kutta steps of size ``h`` of ``x' = f(x, u(t))`` with the input
+    affine in the time t since the first step's start, u(t) = u + rate t (stages at the step's
+    start, middle and end); :func:`rk4` with u held when ``rate`` is 0. The C rotors
+    (fmu_src/native/rotor.c) do the same operations in the same order."""
+    for i in range(n):
+        t0 = i * h
+        u1, u2, u4 = u + rate * t0, u + rate * (t0 + 0.5 * h), u + rate * (t0 + h)
+        k1 = f(x, u1)
+        k2 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k1)), u2)
+        k3 = f(tuple(a + 0.5 * h * b for a, b in zip(x, k2)), u2)
+        k4 = f(tuple(a + h * b for a, b in zip(x, k3)), u4)
+        x = tuple(a + h / 6.0 * (b + 2.0 * c + 2.0 * d + e) for a, b, c, d, e in zip(x, k1, k2, k3, k4))
+    return x
+
+
+class RotorComponent:
+    """The input-torque handling shared by the inertia-like components (motor, load): with the
+    parameter ``input_extrapolation`` 1 the torque over a step is extrapolated linearly from the
+    torque of this step's start and that of the previous step, (tau_n - tau_prev) / h_prev per
+    second; 0 (default) holds it. The previous torque and step are internal state
+    (``tau_prev``, ``h_prev``; h_prev = 0: none yet, the torque held)."""
+
+    STATE = ("phi", "w", "tau_prev", "h_prev")
+
+    def check_parameters(self, p):
+        problem = super().check_parameters(p)
+        if problem is None and p["input_extrapolation"] not in (0.0, 1.0):
+            problem = (f"parameter input_extrapolation={p['input_extrapolation']!r} must be 0 (torque held) "
+                       "or 1 (extrapolated linearly)")
+        return problem
+
+    def initialize(self, p):
+        self._phi, self._w = p["phi_start"], p["w_start"]
+        self._tau_prev, self._h_prev = 0.0, 0.0
+
+    def integrate(self, f, h, p):
+        """Advance (phi, w) over h by RK4 of (phi, w)' = (w, f(w, tau)) with the torque input held
+        or extrapolated, and keep this step's torque and length for the next."""
+        tau = self.tau
+        n = max(1, math.ceil(h / p["max_internal_step"] - 1e-9))
+        if p["input_extrapolation"] == 1.0 and self._h_prev > 0.0:
+            rate = (tau - self._tau_prev) / self._h_prev
+            self._phi, self._w = rk4_input(lambda x, u: (x[1], f(x[1], u)), (self._phi, self._w), tau, rate, h / n, n)
+        else:
+            self._phi, self._w = rk4(lambda x: (x[1], f(x[1], tau)), (self._phi, self._w), h / n, n)
+        self._tau_prev, self._h_prev = tau, h
+
+
 def contract_tables(contract) -> tuple:
     """(INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH) of :class:`Component` from an FMU contract
     (gearmodel.fmu_contract): the one declaration of the component's variables."""

@@ -14,24 +14,22 @@ CRC Press 2002, ch. 11 (steady state, torque-slip curve). ``omega_sync`` is the
 mechanical synchronous speed, 2 pi f_supply / pole pairs (a converter-fed motor: set by
 the supply frequency). Electrical transients are not modelled.
 
-Integration within a communication step: classical RK4 with the input held, in
-``ceil(h / max_internal_step)`` equal sub-steps. ``tau`` is the torque of the coupling
+Integration within a communication step: classical RK4 in ``ceil(h / max_internal_step)`` equal
+sub-steps, the input held or (``input_extrapolation`` 1) extrapolated linearly from its last two
+values (``fmi_common.RotorComponent``). ``tau`` is the torque of the coupling
 shaft on the rotor (positive brakes the motor).
 """
 from __future__ import annotations
 
-import math
-
-from .fmi_common import Component, contract_tables, rk4
+from .fmi_common import Component, RotorComponent, contract_tables
 from gearmodel.fmu_contract import INDUCTION_MOTOR
 
 
-class InductionMotor(Component):
+class InductionMotor(RotorComponent, Component):
     """Induction motor rotor: Kloss torque-speed curve, rotor inertia, shaft torque input."""
 
     CONTRACT = INDUCTION_MOTOR
     INPUTS, PARAMETERS, OUTPUTS, FEEDTHROUGH = contract_tables(INDUCTION_MOTOR)
-    STATE = ("phi", "w")
 
     @staticmethod
     def torque(w, p):
@@ -39,14 +37,9 @@ class InductionMotor(Component):
         sb = p["s_breakdown"]
         return 2.0 * p["T_breakdown"] * s * sb / (s * s + sb * sb)
 
-    def initialize(self, p):
-        self._phi, self._w = p["phi_start"], p["w_start"]
-
     def advance(self, t, h, p):
-        tau, J = self.tau, p["J"]
-        n = max(1, math.ceil(h / p["max_internal_step"] - 1e-9))
-        self._phi, self._w = rk4(lambda x: (x[1], (self.torque(x[1], p) - tau) / J),
-                                 (self._phi, self._w), h / n, n)
+        J = p["J"]
+        self.integrate(lambda w, tau: (self.torque(w, p) - tau) / J, h, p)
 
     def outputs(self, p):
         t_em = self.torque(self._w, p)

@@ -33,7 +33,8 @@ static double kloss_torque(const double *v, double w)
 }
 
 const RotorDefinition rotor_definition = {kloss_torque, 1, VR_TAU, VR_J, VR_PHI_START, VR_W_START,
-                                          VR_MAX_INTERNAL_STEP, "induction motor"};
+                                          VR_MAX_INTERNAL_STEP, VR_INPUT_EXTRAPOLATION,
+                                          "induction motor"};
 
 /* Inputs are read before any output is written (out_values may be ``values``). */
 void model_outputs(const Model *m, const double *values, const double *state, double *out_values)

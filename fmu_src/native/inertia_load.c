@@ -27,7 +27,8 @@ static double load_torque(const double *v, double w)
 }
 
 const RotorDefinition rotor_definition = {load_torque, 0, VR_TAU, VR_J, VR_PHI_START, VR_W_START,
-                                          VR_MAX_INTERNAL_STEP, "inertia load"};
+                                          VR_MAX_INTERNAL_STEP, VR_INPUT_EXTRAPOLATION,
+                                          "inertia load"};
 
 /* Inputs are read before any output is written (out_values may be ``values``). */
 void model_outputs(const Model *m, const double *values, const double *state, double *out_values)
