@@ -99,7 +99,7 @@ def main():
     worst = {n: np.max(np.abs(runs3["master"][a][1:] - master[b][k::k])) / np.ptp(master[b])
              for n, a, b in (("motor speed", "motor.w", "motor.w"), ("T1", "gear.tau_in", "shaft_in.tau"),
                              ("mesh force", "gear.F_mesh", "gear.F_mesh"))}
-    print("  its largest difference from the shaft-FMU run during the run-up (first-order coupling error): "
+    print("  its largest difference from the shaft-FMU run during the run-up (the coupling error at the longer step): "
           + ", ".join(f"{n} {100 * v:.1f} %" for n, v in worst.items()) + " of the range")
 
     import matplotlib
@@ -118,6 +118,7 @@ def main():
     ax[1].plot(t, master["shaft_in.tau"], label="input shaft = T1")
     ax[1].plot(t, master["shaft_out.tau"] / info.ratio, label="output shaft = T2, / i")
     ax[1].plot(t, master["load.tau_load"] / info.ratio, "--", label="load torque / i")
+    ax[1].plot(runs3["master"]["time"], runs3["master"]["gear.tau_in"], ":", label="T1, shafts in gear FMU, h = 1 ms")
     ax[1].set_ylabel("torque [N m]")
     ax[2].plot(t, master["gear.dte"] * 1e6, lw=0.6, label="master")
     ax[2].plot(by_cosim["time"], by_cosim["gear.dte"] * 1e6, lw=0.6, ls="--", label="SSP, libcosim")
