@@ -467,6 +467,24 @@ def test_gear_carrying_its_shafts_libcosim_equals_the_fmpy_master(in_gear):
         assert np.max(np.abs(a[n][1:] - c[n])) <= 1e-7 * np.ptp(c[n]) + 1e-300, n
 
 
+def test_gear_carrying_its_shafts_runs_from_its_ssp_archive(in_gear, fmus):
+    """The three-FMU assembly as an SSP archive: libcosim on it equals libcosim on the assembly
+    to the bit (the same execution), fmpy.ssp equals the master with its zero first-step inputs
+    to the bit (as test_master_reproduces_fmpy_ssp_exactly for the shaft FMUs), and fmpy.ssp's
+    steady state keeps the physics (tolerances of test_gear_carrying_its_shafts_keeps_the_steady_state_physics)."""
+    asm = in_gear["assembly"]
+    archive = ssp.write_ssp(asm, fmus["dir"] / "in_gear.ssp", T_RUN, H_IN_GEAR)
+    by_cosim = ssp.run_libcosim(archive, T_RUN, H_IN_GEAR)
+    for n in in_gear["libcosim"].dtype.names:
+        np.testing.assert_array_equal(by_cosim[n], in_gear["libcosim"][n], err_msg=n)
+    by_fmpy = ssp.run_fmpy(archive, T_RUN, H_IN_GEAR)
+    zero = dt.simulate(asm, T_RUN, H_IN_GEAR, initial_inputs="zero")
+    for n in _common(zero, by_fmpy):
+        np.testing.assert_array_equal(zero[n][1:], by_fmpy[n], err_msg=n)
+    ss = dt.steady_state(by_fmpy, asm, {"gear": in_gear["gear"]}, WINDOW)
+    assert abs(ss["ratio_error"]) < 1e-5 and abs(ss["residual_rel_friction"]) < 1e-3
+
+
 @pytest.mark.slow
 def test_gear_carrying_its_shafts_is_stable_below_and_unstable_above_its_predicted_limit(fmus):
     """The predicted limit 5.68e-3 s (the rotors extrapolating their torque input, as the
