@@ -608,6 +608,11 @@ static void invalid_parameters(void) {
     refuse_init(par, NAN, par);
     if (!is_gear) {
         refuse_init(par, -1.0, par);
+        if (vr_of("input_extrapolation") >= 0) {   /* the rotors: 0 (held) or 1 (extrapolated) only */
+            refuse_init("input_extrapolation", 0.5, "input_extrapolation");
+            refuse_init("input_extrapolation", 2.0, "input_extrapolation");
+            accept_init("input_extrapolation", 1.0);
+        }
         return;
     }
     refuse_init("mu", -1.0, "mu");
