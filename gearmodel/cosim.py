@@ -309,8 +309,10 @@ def _feedthrough_order(assembly: Assembly, fmus: _Instances) -> list:
     connected = {d for _, d in assembly.connections}
     ft = [i.name for i in assembly.instances
           if any(f"{i.name}.{u}" in connected for u in fmus.feedthrough[i.name])]
+    # n comes after the feedthrough instances that feed one of its feedthrough inputs
     after = {n: {s.partition(".")[0] for s, d in assembly.connections
-                 if d.partition(".")[0] == n and s.partition(".")[0] in ft} for n in ft}
+                 if d.partition(".")[0] == n and d.partition(".")[2] in fmus.feedthrough[n]
+                 and s.partition(".")[0] in ft} for n in ft}
     done = []
     while len(done) < len(ft):
         ready = [n for n in ft if n not in done and after[n] <= set(done)]

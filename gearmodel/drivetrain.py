@@ -261,8 +261,8 @@ class DrivetrainParameters:
                 _check_shaft(name, getattr(self, name), self.step, self.coupling)
         elif self.step > MAX_STEP_SHAFTS_IN_GEAR:
             raise ValueError(f"step={self.step!r} s is too long for shafts='in-gear': at most "
-                             f"{MAX_STEP_SHAFTS_IN_GEAR:g} s (the motor and the load on the torques held over a "
-                             "step; docs/drivetrain.md, 'Stability of the coupling')")
+                             f"{MAX_STEP_SHAFTS_IN_GEAR:g} s (the motor and the load on the shaft torques of the "
+                             "last communication point; docs/drivetrain.md, 'The gear pair carries its shafts')")
         self.motor.slip(self.torque)  # raises if the torque exceeds the breakdown torque
         object.__setattr__(self, "gear", {str(k): float(v) for k, v in dict(self.gear).items()})
 
@@ -518,13 +518,13 @@ def _whole_mesh_periods(res, gear: tuple, window: float) -> np.ndarray:
         return last
     start = t[-1] - cycles * period
     rows = res[t > start + 1e-12 * period]
-    k = np.searchsorted(t, start) - 1          # t[k] <= start < t[k + 1]
+    k = np.searchsorted(t, start) - 1          # t[k] < start <= t[k + 1]
     if k < 0:
         return last
     first = np.empty(1, dtype=res.dtype)
     a = (start - t[k]) / (t[k + 1] - t[k])
-    for n in res.dtype.names:
-        first[n] = (1.0 - a) * res[n][k] + a * res[n][k + 1]
+    for n in res.dtype.names:   # Real columns interpolated; others (Integer, Boolean) from the next sample
+        first[n] = (1.0 - a) * res[n][k] + a * res[n][k + 1] if res.dtype[n].kind == "f" else res[n][k + 1]
     first["time"] = start
     return np.concatenate([first, rows])
 

@@ -36,7 +36,8 @@ Two independent importers run the archive:
 results of :func:`run_libcosim` on the assembly's archive. Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
 
-Every libcosim execution here is built and run inside :func:`libcosim_on_one_core`:
+Every libcosim execution here is built and run inside :func:`libcosim_on_one_core` (unless
+``one_core=False``):
 libcosim's fixed-step algorithm steps the slaves on a pool of worker threads, and for
 FMUs whose step takes microseconds the hand-off between cores costs more than the work
 (measured on this project's 2-core machine, the three-FMU drivetrain: 55-80 us per
@@ -186,20 +187,21 @@ def run_fmpy(ssp, stop_time: float, step: float) -> np.ndarray:
     return structured_result(["time"] + names, rows)
 
 
-def run_libcosim(ssp, stop_time: float, step: float, record=None) -> np.ndarray:
+def run_libcosim(ssp, stop_time: float, step: float, record=None, one_core: bool = True) -> np.ndarray:
     """Run the archive with libcosim (libcosimpy ``CosimExecution.from_ssp_file``) with the
     fixed step ``step`` [s] (rounded to integer nanoseconds).
 
     Returns a structured array with ``time`` t_1 ... t_N and a column per recorded output
     ``'component.variable'`` (default: every Real output of every component), recorded by a
-    time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
+    time-series observer over one ``simulate_until`` call (:func:`libcosim_run`). ``one_core``:
+    :func:`libcosim_on_one_core` (pass False for runs in parallel).
     """
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
-    with libcosim_on_one_core():
+    with libcosim_on_one_core(one_core):
         try:
             execution = CosimExecution.from_ssp_file(str(Path(ssp).resolve()), step_size=h_ns)
         except AssertionError as exc:
@@ -224,7 +226,7 @@ def _run_ssp_execution(execution, n: int, h_ns: int, record) -> np.ndarray:
 
 
 def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=None,
-                      timings: dict | None = None) -> np.ndarray:
+                      timings: dict | None = None, one_core: bool = True) -> np.ndarray:
     """Run ``assembly`` with libcosim's fixed-step algorithm (libcosimpy), the fast master:
     the instances and connections are added to a ``CosimExecution`` directly (no SSP
     archive), the start values set as initial values, and the whole run is one
@@ -237,14 +239,16 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     t_1 ... t_N (the end of each step) and a column per recorded output (default: every Real
     output of every instance). A ``timings`` dict gets ``run_s``, the wall-clock seconds of the
     ``simulate_until`` call alone (initialization and the steps: what libcosim's own real-time
-    factor measures), the rest being the loading of the FMUs and the recording.
+    factor measures), the rest being the loading of the FMUs and the recording. ``one_core``:
+    the execution on the calling thread's core (:func:`libcosim_on_one_core`; pass False for
+    runs in parallel).
     """
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
-    with libcosim_on_one_core():
+    with libcosim_on_one_core(one_core):
         return _run_assembly(CosimExecution.from_step_size(h_ns), assembly, n, h_ns, record, timings)
 
 
@@ -307,19 +311,20 @@ def _current_cpu() -> int | None:
 
 
 @contextlib.contextmanager
-def libcosim_on_one_core():
+def libcosim_on_one_core(enabled: bool = True):
     """Confine the calling thread, and so the worker threads libcosim starts from it, to the
     core it runs on (where the OS lets a process set its CPU affinity: Linux); the calling
-    thread's affinity is restored on exit. Elsewhere, or if the affinity cannot be set, a
-    no-op. The core is the current one, not a fixed one, so that parallel sweep workers stay
-    on different cores."""
+    thread's affinity is restored on exit. A no-op if ``enabled`` is false, elsewhere, or if
+    the current core cannot be read or the affinity not set. Runs in parallel (processes or
+    threads) should pass ``enabled=False``: the current core is a snapshot, and two runs that
+    read the same one would share it."""
     setaffinity = getattr(os, "sched_setaffinity", None)
-    saved = os.sched_getaffinity(0) if setaffinity is not None else None
-    cpu = _current_cpu()
+    saved = os.sched_getaffinity(0) if (enabled and setaffinity is not None) else None
+    cpu = _current_cpu() if saved else None
     pinned = False
-    if saved and len(saved) > 1:
+    if saved and len(saved) > 1 and cpu in saved:
         try:
-            setaffinity(0, {cpu if cpu in saved else min(saved)})
+            setaffinity(0, {cpu})
             pinned = True
         except OSError:
             pass
@@ -327,7 +332,10 @@ def libcosim_on_one_core():
         yield
     finally:
         if pinned:
-            setaffinity(0, saved)
+            try:
+                setaffinity(0, saved)
+            except OSError:   # never hide the run's own exception; the thread stays on its core
+                pass
 
 
 def libcosim_run(execution, n: int, h_ns: int, columns: dict, timings: dict | None = None) -> np.ndarray:

@@ -316,6 +316,27 @@ def test_feedthrough_coupling_refuses_an_algebraic_loop(fmus):
         dt.simulate(asm, 0.01, 1e-3, coupling="explicit")
 
 
+def test_feedthrough_is_taken_per_variable(fmus, runs):
+    """A gear FMU carrying only its output shaft (its tau_out feeds through from phi_out, w_out)
+    with the input shaft an FMU on its T1 (which feeds through nothing): no algebraic loop,
+    although gear and shaft_in are both feedthrough instances connected both ways; the gear's
+    feedthrough is ordered by the inputs it feeds through, not by every connection into it."""
+    asm = runs["assembly"]
+    g = asm.instance("gear").start
+    out = runs["params"].output_shaft
+    t2 = g["T2"]
+    gear = dt.Instance("gear", asm.instance("gear").fmu,
+                       {**g, "T2": 0.0, "k_shaft_out": out.k, "d_shaft_out": out.d,
+                        "phi_out": asm.instance("load").start["phi_start"], "w_out": 0.0})
+    assert t2 != 0.0
+    instances = [i if i.name != "gear" else gear for i in asm.instances if i.name != "shaft_out"]
+    connections = [c for c in asm.connections if "shaft_out" not in c[0] and "shaft_out" not in c[1]]
+    connections += [("load.phi", "gear.phi_out"), ("load.w", "gear.w_out"), ("gear.tau_out", "load.tau")]
+    res = dt.simulate(dt.Assembly(instances, connections, "mixed"), 2e-3, 1e-4, coupling="jacobi-feedthrough",
+                      record=["gear.tau_out", "shaft_in.tau"])
+    assert len(res) == 21 and np.all(np.isfinite(res["gear.tau_out"]))
+
+
 def test_libcosim_master_refuses_what_libcosim_cannot_run(fmus):
     """simulate_libcosim: a step that is not a whole number of nanoseconds (libcosim's time
     unit), an unknown start value and a connection between two outputs are refused before

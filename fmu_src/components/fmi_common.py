@@ -34,7 +34,7 @@ import math
 from ..fmi_robust import ERROR, INIT_MODE, INITIALIZED, INSTANTIATED, MACHINE_STATES, finite
 from ..slave_base import SlaveBase
 
-STATE_FORMAT = "gearmodel-component-state/2"
+STATE_FORMAT = "gearmodel-component-state/3"
 #: The most RK4 sub-steps of ``ceil(h / max_internal_step)`` one fmi2DoStep takes (about
 #: 0.6 s of CPython at ~5.5 us each); a longer step is discarded.
 MAX_SUBSTEPS = 100_000

@@ -38,15 +38,19 @@ static void compress(uint32_t h[8], const unsigned char block[64]) {
     h[0] += a; h[1] += b; h[2] += c; h[3] += d; h[4] += e; h[5] += f; h[6] += g; h[7] += hh;
 }
 
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#if defined(__x86_64__) && defined(__GNUC__)
 /* The same compression with the x86 SHA extensions (SHA-NI: sha256rnds2 does two rounds,
  * sha256msg1/msg2 the message schedule; Intel, "Intel SHA Extensions", 2013), about 6x the
  * portable code: the FMU hashes its 1.6 MB mesh table at every fmi2Instantiate. The state
  * is held as the instructions want it, (a, b, e, f) and (c, d, g, h). Used only where CPUID
- * reports SHA, SSSE3 and SSE4.1 (has_sha_extensions). */
+ * reports SHA, SSSE3 and SSE4.1 (has_sha_extensions), and only for inputs of at least
+ * SHA_NI_MIN_BLOCKS blocks: CPUID traps to the hypervisor in a virtual machine (about 5 us a
+ * call), which would make the 1 KB FMU-state checksums slower, and the result is not cached
+ * (no mutable global state). */
 #include <cpuid.h>
 #include <immintrin.h>
 #define HAVE_SHA_EXTENSIONS 1
+#define SHA_NI_MIN_BLOCKS 1024   /* 64 KiB: the portable code takes ~0.3 ms for it */
 
 __attribute__((target("sha,ssse3,sse4.1"))) static void compress_blocks_sha_ni(uint32_t h[8],
                                                                                  const unsigned char *data,
@@ -98,7 +102,7 @@ static int has_sha_extensions(void) {
 static void compress_blocks(uint32_t h[8], const unsigned char *data, size_t blocks, int use_extensions) {
     size_t i;
 #ifdef HAVE_SHA_EXTENSIONS
-    if (use_extensions && has_sha_extensions()) {
+    if (use_extensions && blocks >= SHA_NI_MIN_BLOCKS && has_sha_extensions()) {
         compress_blocks_sha_ni(h, data, blocks);
         return;
     }
