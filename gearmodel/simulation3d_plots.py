@@ -1,6 +1,6 @@
 """Figures of a 3-D run (:mod:`gearmodel.simulation3d`): the orbits of each gear centre in
 the transverse (x-y) and the y-z plane, the bearing forces and moments over the last mesh
-cycles beside their static values, their amplitude spectra, and the displacement and tilt
+cycles beside their static values, the forces on each of the two bearings of a shaft, their amplitude spectra, and the displacement and tilt
 spectra, each with the mesh harmonics and natural frequencies marked. Units as a gear
 engineer reads them: µm and nm for displacements, µrad for tilts, N and N m for loads.
 matplotlib is imported here only.
@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from . import dynamics3d as d3
-from .simulation3d import GEAR_NAMES, static_bearing_loads, textbook_bearing_loads
+from .simulation3d import GEAR_NAMES, reaction_references, static_bearing_loads, textbook_bearing_loads
 from .simulation_core import amplitude_spectrum
 
 GEAR_FRAME = (("F_t", "tangential force F_t", "N"), ("F_r", "radial force F_r", "N"), ("F_a", "axial force F_a", "N"),
@@ -121,6 +121,39 @@ def plot_bearing_loads(res, path, n_cycles: int = 4) -> str:
     return _finish(plt, fig, path)
 
 
+def plot_bearing_reactions(res, path, n_cycles: int = 4) -> str:
+    """Forces [N] on each of the two bearings A and B of pinion and gear (tangential F_t and
+    radial F_r in the gear frame) over the last ``n_cycles`` mesh cycles, with the static
+    model's and the frictionless textbook value carried to the bearing by the lever rule
+    (dashed, dotted). With a body off mid-span the two bearings of a shaft share its load
+    unequally, and the tilt adds a couple."""
+    plt = _pyplot()
+    s = res.series
+    sel = s["t"] >= s["t"][-1] - n_cycles / res.mesh_frequency
+    t = s["t"][sel] * 1e3
+    t1, w1 = float(np.mean(s["T1"][res.steady])), float(np.mean(s["theta1_dot"][res.steady]))
+    static = reaction_references(res.model, static_bearing_loads(res.model, t1, w1))
+    book = reaction_references(res.model, textbook_bearing_loads(res.model, t1))
+    fig, axes = plt.subplots(2, 4, figsize=(14, 7), sharex=True)
+    for gi, g in enumerate((1, 2)):
+        for bi, b in enumerate("AB"):
+            for row, (c, what) in enumerate((("F_t", "tangential force F_t"), ("F_r", "radial force F_r"))):
+                ax = axes[row, 2 * gi + bi]
+                ax.plot(t, s[f"bearing_{c}{b}{g}"][sel], lw=0.8, label="dynamic")
+                ax.axhline(static[gi, bi, row], color="k", ls="--", lw=0.8, label="static (model)")
+                ax.axhline(book[gi, bi, row], color="0.5", ls=":", lw=1.0, label="textbook, no friction")
+                ax.set_title(f"{GEAR_NAMES[g]}, bearing {b}: {what}", fontsize=9)
+                ax.set_ylabel(f"{c} [N]")
+                ax.grid(True, alpha=0.3)
+            axes[-1, 2 * gi + bi].set_xlabel("t [ms]")
+    axes[0, 0].legend(fontsize=7, loc="best")
+    offsets = ", ".join(f"{GEAR_NAMES[g]} {1e3 * e:+.1f} mm" for g, e in
+                        ((1, res.model.params.bearing_offset1), (2, res.model.params.bearing_offset2)))
+    fig.suptitle(f"Forces on each bearing, last {n_cycles} mesh cycles, μ = {res.model.params.mu:g} "
+                 f"(body offset from mid-span: {offsets})", fontsize=10)
+    return _finish(plt, fig, path)
+
+
 def plot_bearing_spectra(res, path) -> str:
     """Amplitude spectra of the bearing forces [N] and moments [N m] of pinion and gear."""
     plt = _pyplot()
@@ -162,5 +195,6 @@ def write_figures(res, out_dir) -> list:
     """All figures of a 3-D run into ``out_dir``; returns their file names."""
     return [plot_orbits_3d(res, os.path.join(out_dir, "orbits.png")),
             plot_bearing_loads(res, os.path.join(out_dir, "bearing_loads.png")),
+            plot_bearing_reactions(res, os.path.join(out_dir, "bearing_reactions.png")),
             plot_bearing_spectra(res, os.path.join(out_dir, "bearing_spectra.png")),
             plot_spectra_3d(res, os.path.join(out_dir, "spectra.png"))]

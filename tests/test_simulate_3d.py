@@ -79,9 +79,10 @@ def test_zero_friction_bearing_means_are_the_textbook_helical_forces(runs):
     assert f["largest_translation"] == "y" and f["correlation_x_y"] is None   # strict JSON: no NaN
     # the files
     for name in ("timeseries.npz", "timeseries.csv", "findings.md", "orbits.png", "bearing_loads.png",
-                 "bearing_spectra.png", "spectra.png"):
+                 "bearing_reactions.png", "bearing_spectra.png", "spectra.png"):
         assert (out / name).stat().st_size > 0, name
-    assert sorted(s["figures"]) == ["bearing_loads.png", "bearing_spectra.png", "orbits.png", "spectra.png"]
+    assert sorted(s["figures"]) == ["bearing_loads.png", "bearing_reactions.png", "bearing_spectra.png", "orbits.png",
+                                    "spectra.png"]
     with np.load(out / "timeseries.npz", allow_pickle=False) as z:
         units = json.loads(str(z["units"]))
         assert units["bearing_F_t1"] == "N" and units["bearing_M_t2"] == "N m" and units["psi_y1"] == "rad"
