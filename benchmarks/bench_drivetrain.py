@@ -59,7 +59,8 @@ H_TODAY, H_FEEDTHROUGH, H_IN_GEAR, H_IN_GEAR_FINE = 5e-5, 1.25e-4, 1e-3, 2.5e-4
 
 
 def runners(tmp: Path) -> dict:
-    """name -> (simulated time, run(), steady-state check(result))."""
+    """name -> (simulated time, run(timings), steady-state check(result)); the libcosim runners on
+    the in-gear assembly put their stepping time into the dict ``timings``, the others ignore it."""
     components = dt.build_component_fmus(tmp)
     gear = build_fmu(out_dir=tmp / "gear")
     gear2 = build_fmu(STAGE2, out_dir=tmp / "gear2")
@@ -71,48 +72,33 @@ def runners(tmp: Path) -> dict:
         check1 = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm, info)
         check2 = (lambda a, i1, i2: lambda r: dt.steady_state(r, a, {"stage1": i1, "stage2": i2}, WINDOW))(two, g1, g2)
         out[f"run-up, fmpy master, {label}, h={h:g}"] = (
-            T_RUNUP, (lambda a, h, c: lambda: dt.simulate(a, T_RUNUP, h, coupling=c))(asm, h, coupling), check1)
+            T_RUNUP, (lambda a, h, c: lambda timings: dt.simulate(a, T_RUNUP, h, coupling=c))(asm, h, coupling), check1)
         out[f"two-stage, fmpy master, {label}, h={h:g}"] = (
-            T_TWO_STAGE, (lambda a, h, c: lambda: dt.simulate(a, T_TWO_STAGE, h, coupling=c))(two, h, coupling), check2)
+            T_TWO_STAGE, (lambda a, h, c: lambda timings: dt.simulate(a, T_TWO_STAGE, h, coupling=c))(two, h, coupling), check2)
         if coupling == "jacobi":
             archive = ssp.write_ssp(asm, tmp / "drivetrain.ssp", T_RUNUP, h)
             out[f"run-up, libcosim, jacobi, h={h:g}"] = (
-                T_RUNUP, (lambda a, h: lambda: dt.simulate_libcosim(a, T_RUNUP, h))(asm, h), check1)
+                T_RUNUP, (lambda a, h: lambda timings: dt.simulate_libcosim(a, T_RUNUP, h))(asm, h), check1)
             out[f"run-up, libcosim on SSP, jacobi, h={h:g}"] = (
-                T_RUNUP, (lambda a, h: lambda: ssp.run_libcosim(a, T_RUNUP, h))(archive, h), check1)
+                T_RUNUP, (lambda a, h: lambda timings: ssp.run_libcosim(a, T_RUNUP, h))(archive, h), check1)
             out[f"run-up, fmpy.ssp, jacobi, h={h:g}"] = (
-                T_RUNUP, (lambda a, h: lambda: ssp.run_fmpy(a, T_RUNUP, h))(archive, h), check1)
+                T_RUNUP, (lambda a, h: lambda timings: ssp.run_fmpy(a, T_RUNUP, h))(archive, h), check1)
             out[f"two-stage, libcosim, jacobi, h={h:g}"] = (
-                T_TWO_STAGE, (lambda a, h: lambda: dt.simulate_libcosim(a, T_TWO_STAGE, h))(two, h), check2)
-    # the gear FMU carrying both shafts: three FMUs, plain Jacobi (libcosim's only order)
-    params = dt.DrivetrainParameters(step=H_IN_GEAR, shafts="in-gear")
-    asm, _, info = dt.drivetrain_assembly(components, gear, params)
-    check = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm, info)
-    out[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (
-        T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR))(asm), check)
-    out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
-        T_RUNUP, (lambda a: lambda timings: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR, timings=timings))(asm), check)
-    # the step at which a violent run-up is followed to about 3 % (docs/drivetrain.md, "Accuracy")
-    fine = dt.DrivetrainParameters(step=H_IN_GEAR_FINE, shafts="in-gear")
-    asm_f, _, info_f = dt.drivetrain_assembly(components, gear, fine)
-    check_f = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm_f, info_f)
-    out[f"run-up, fmpy master, shafts in gear, h={H_IN_GEAR_FINE:g}"] = (
-        T_RUNUP, (lambda a: lambda: dt.simulate(a, T_RUNUP, H_IN_GEAR_FINE))(asm_f), check_f)
-    out[f"run-up, libcosim, shafts in gear, h={H_IN_GEAR_FINE:g}"] = (
-        T_RUNUP, (lambda a: lambda timings: dt.simulate_libcosim(a, T_RUNUP, H_IN_GEAR_FINE, timings=timings))(asm_f),
-        check_f)
-    # minutes of operation are what the fixed costs (loading the FMUs) are spread over: the run-up
-    # and T_LONG - T_RUNUP seconds of steady running
-    out[f"run-up + steady, fmpy master, shafts in gear, h={H_IN_GEAR:g}"] = (
-        T_LONG, (lambda a: lambda: dt.simulate(a, T_LONG, H_IN_GEAR))(asm), check)
-    out[f"run-up + steady, libcosim, shafts in gear, h={H_IN_GEAR:g}"] = (
-        T_LONG, (lambda a: lambda timings: dt.simulate_libcosim(a, T_LONG, H_IN_GEAR, timings=timings))(asm), check)
+                T_TWO_STAGE, (lambda a, h: lambda timings: dt.simulate_libcosim(a, T_TWO_STAGE, h))(two, h), check2)
+    # the gear FMU carrying both shafts: three FMUs, plain Jacobi (libcosim's only order); at
+    # 2.5e-4 s a violent run-up is followed to about 1 % (docs/drivetrain.md, "Accuracy"); over
+    # T_LONG (the run-up and steady running) the fixed cost of loading the FMUs is spread as in
+    # minutes of operation. The libcosim runners report their stepping time into ``timings``.
+    for label, h, t_sim in (("run-up", H_IN_GEAR, T_RUNUP), ("run-up", H_IN_GEAR_FINE, T_RUNUP),
+                            ("run-up + steady", H_IN_GEAR, T_LONG)):
+        asm, _, info = dt.drivetrain_assembly(components, gear, dt.DrivetrainParameters(step=h, shafts="in-gear"))
+        check = (lambda a, i: lambda r: dt.steady_state(r, a, {"gear": i}, WINDOW))(asm, info)
+        out[f"{label}, fmpy master, shafts in gear, h={h:g}"] = (
+            t_sim, (lambda a, h, t: lambda timings: dt.simulate(a, t, h))(asm, h, t_sim), check)
+        out[f"{label}, libcosim, shafts in gear, h={h:g}"] = (
+            t_sim, (lambda a, h, t: lambda timings: dt.simulate_libcosim(a, t, h, timings=timings))(asm, h, t_sim),
+            check)
     return out
-
-
-def _call(run, timings: dict):
-    """run(timings) for the libcosim runners that report their stepping time, else run()."""
-    return run(timings) if run.__code__.co_argcount == 1 else run()
 
 
 def main():
@@ -129,7 +115,7 @@ def main():
             for name, (_, run, check) in todo.items():
                 timings = {}
                 t0 = time.perf_counter()
-                res = _call(run, timings)
+                res = run(timings)
                 walls[name].append(time.perf_counter() - t0)
                 if "run_s" in timings:
                     stepping[name].append(timings["run_s"])

@@ -351,14 +351,7 @@ def drivetrain_assembly(components: dict, gear_fmu, params: DrivetrainParameters
     gear = gear_info(gear_fmu, {**params.gear, "omega1_start": params.omega1})
     _check_step(gear, params.step, "the gear FMU", params.coupling)
     op = params.operating_point(gear)
-    from gearmodel import dynamics
-
-    if start == "rest":
-        t1 = params.motor.starting_torque
-        w1, wl = 0.0, 0.0
-        t2 = dynamics.mean_load_torque(gear.model, t1)
-    else:
-        t1, t2, w1, wl = op["T1"], op["T2"], op["omega1"], op["omega_load"]
+    t1, t2, w1, wl = _start_torques_and_speeds(params, gear, op, start)
     g_start = _gear_start(params, w1, t1, t2)
     g0 = initial_outputs(gear_fmu, g_start)
     instances = (
@@ -374,6 +367,17 @@ def drivetrain_assembly(components: dict, gear_fmu, params: DrivetrainParameters
                    *_gear_connections("gear", "shaft_in", "shaft_out"),
                    ("load.phi", "shaft_out.phi_b"), ("load.w", "shaft_out.w_b"), ("shaft_out.tau", "load.tau")]
     return Assembly(instances, connections, name="drivetrain"), op, gear
+
+
+def _start_torques_and_speeds(params: DrivetrainParameters, gear, op: dict, start: str) -> tuple:
+    """(T1, T2, motor speed, load speed) at the start: from rest, the motor's starting torque and
+    the gear's quasi-static load torque for it; else the operating point ``op``."""
+    from gearmodel import dynamics
+
+    if start == "rest":
+        t1 = params.motor.starting_torque
+        return t1, dynamics.mean_load_torque(gear.model, t1), 0.0, 0.0
+    return op["T1"], op["T2"], op["omega1"], op["omega_load"]
 
 
 def _shaft_parameters(params: DrivetrainParameters) -> dict:
@@ -392,17 +396,10 @@ def _shafts_in_gear_assembly(components: dict, gear_fmu, params: DrivetrainParam
     shaft's torque at the start, k_in (phi_in - theta1) with theta1 = 0, so the motor (and the
     gear's far-end input phi_in) start at T1/k_in; the load at theta2 - T2/k_out. The gear's own
     torque inputs T1, T2 stay 0 (the shafts carry the torques)."""
-    from gearmodel import dynamics
-
     shafts = _shaft_parameters(params)
     gear = gear_info(gear_fmu, {**params.gear, **shafts, "omega1_start": params.omega1})
     op = params.operating_point(gear)
-    if start == "rest":
-        t1 = params.motor.starting_torque
-        w1, wl = 0.0, 0.0
-        t2 = dynamics.mean_load_torque(gear.model, t1)
-    else:
-        t1, t2, w1, wl = op["T1"], op["T2"], op["omega1"], op["omega_load"]
+    t1, t2, w1, wl = _start_torques_and_speeds(params, gear, op, start)
     phi_in = t1 / params.input_shaft.k        # theta1 = 0 at the start (the FMU's static equilibrium)
     g_start = {**params.gear, **shafts, "omega1_start": w1, "T1": 0.0, "T2": 0.0,
                "phi_in": phi_in, "w_in": w1, "w_out": wl}

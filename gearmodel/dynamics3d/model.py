@@ -398,18 +398,10 @@ def to_gear_frame(model: Model3D, loads) -> np.ndarray:
 
 
 def from_gear_frame(model: Model3D, loads) -> np.ndarray:
-    """The inverse of :func:`to_gear_frame` (an orthogonal rotation about z): gear-frame
-    loads (..., 2, 5) back in the model's axes (F_x, F_y, F_z, M_x, M_y)."""
-    loads = np.asarray(loads, dtype=float)
-    c, s = math.cos(model.alpha_wt), math.sin(model.alpha_wt)
-    out = np.empty_like(loads)
-    ft, fr, mt, mr = loads[..., 0], loads[..., 1], loads[..., 3], loads[..., 4]
-    out[..., 0] = -s * ft + c * fr
-    out[..., 1] = c * ft + s * fr
-    out[..., 2] = loads[..., 2]
-    out[..., 3] = -s * mt + c * mr
-    out[..., 4] = c * mt + s * mr
-    return out
+    """The inverse of :func:`to_gear_frame`: gear-frame loads (..., 2, 5) back in the model's
+    axes (F_x, F_y, F_z, M_x, M_y). The map (x, y) -> (t, r) = (-s x + c y, c x + s y) is a
+    reflection (the (t, r) pair is left-handed in the x-y plane), so it is its own inverse."""
+    return to_gear_frame(model, loads)
 
 
 def outputs(model: Model3D, xs) -> dict:
