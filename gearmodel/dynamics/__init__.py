@@ -109,7 +109,8 @@ from .mesh_law import (_input_function, _mesh_arrays, _mesh_inputs, _mesh_scalar
                        phase_interval)
 from .stepper import (FMU_STEP_INTERVALS_AS_COMPUTED, FMU_STEP_INTERVALS_SMOOTH, MAX_SUBSTEPS, advance,
                       far_end_forcing, fmu_internal_step, internal_step)
-from .statics import mean_load_torque, quasi_static_load, shaft_input_torque, shaft_torques, static_equilibrium
-from .analysis import (_integrate, _rhs_scalar, _slope, energy_balance, energy_powers, far_end_values, far_ends_at,
-                       linear_matrices, load_torque, modal_damping_ratios, natural_frequencies, reference_solution,
-                       reference_through_contact_changes, rhs, shaft_torque_arrays)
+from .statics import (far_end_values, far_ends_at, mean_load_torque, quasi_static_load, shaft_input_torque,
+                      shaft_torque_arrays, shaft_torques, static_equilibrium)
+from .analysis import (_integrate, _rhs_scalar, _slope, energy_balance, energy_powers, linear_matrices, load_torque,
+                       modal_damping_ratios, natural_frequencies, reference_solution,
+                       reference_through_contact_changes, rhs)

@@ -22,6 +22,7 @@ import numpy as np
 
 from .mesh_law import mesh_forces, mesh_scalar
 from .propagator import PreparedModel, as_prepared
+from .statics import far_end_values, shaft_torque_arrays, shaft_torques
 
 
 def load_torque(x, T2, pm: PreparedModel, omega_ref=None):
@@ -32,40 +33,6 @@ def load_torque(x, T2, pm: PreparedModel, omega_ref=None):
         return np.broadcast_to(np.asarray(T2, dtype=float), x.shape[:-1]).copy()
     w2 = omega_ref * pm.rb1 / pm.rb2
     return T2 + pm.c_s * (x[..., 11] - w2) + pm.k_s * x[..., 12]
-
-
-def far_end_values(far_ends, shape=()) -> tuple:
-    """(phi_in, w_in, phi_out, w_out) of ``far_ends`` (a sequence of four scalars or arrays, or
-    an array (..., 4); None: zeros), each broadcast to ``shape``."""
-    if far_ends is None:
-        return tuple(np.zeros(shape) for _ in range(4))
-    fe = np.asarray(far_ends, dtype=float)
-    if fe.shape[-1:] == (4,):
-        return tuple(np.broadcast_to(fe[..., i], shape) for i in range(4))
-    if fe.shape[:1] == (4,):
-        return tuple(np.broadcast_to(fe[i], shape) for i in range(4))
-    raise ValueError(f"far_ends of shape {fe.shape} must hold four values (phi_in, w_in, phi_out, w_out)")
-
-
-def far_ends_at(far_ends, tau):
-    """The far ends (N, 4) at times ``tau`` (N,) [s] after the time of ``far_ends`` = (phi_in,
-    w_in, phi_out, w_out): each angle moving at its constant speed (the far-end motion
-    :func:`gearmodel.dynamics.advance` assumes over a call)."""
-    phi_in, w_in, phi_out, w_out = (float(v) for v in far_ends)
-    tau = np.asarray(tau, dtype=float)
-    return np.stack([phi_in + w_in * tau, np.full_like(tau, w_in), phi_out + w_out * tau,
-                     np.full_like(tau, w_out)], axis=-1)
-
-
-def shaft_torque_arrays(x, pm: PreparedModel, far_ends) -> tuple:
-    """(tau_in, tau_out) [N m] along states ``x`` (..., 13) with the far ends at the same times
-    (:func:`far_end_values`): vectorised :func:`gearmodel.dynamics.shaft_torques`."""
-    x = np.asarray(x, dtype=float)
-    p = pm.params
-    phi_in, w_in, phi_out, w_out = far_end_values(far_ends, x.shape[:-1])
-    tau_in = p.k_shaft_in * (phi_in - x[..., 2]) + p.d_shaft_in * (w_in - x[..., 8])
-    tau_out = p.k_shaft_out * (x[..., 5] - phi_out) + p.d_shaft_out * (x[..., 11] - w_out)
-    return tau_in, tau_out
 
 
 def _bearing_matrices(pm: PreparedModel) -> tuple:
@@ -117,9 +84,8 @@ def _rhs_scalar(pm: PreparedModel, s, T1, T2, w2, regulated, far_ends=None):
     fnet = f - q_n  # along -n on the pinion, +n on the gear
     t2 = T2 + (pm.c_s * (s[11] - w2) + pm.k_s * s[12] if regulated else 0.0)
     if p.has_shafts:   # T1 + tau_in on the pinion, T2 + tau_out against the gear
-        fe = (0.0, 0.0, 0.0, 0.0) if far_ends is None else far_ends
-        T1 = T1 + p.k_shaft_in * (fe[0] - s[2]) + p.d_shaft_in * (fe[1] - s[8])
-        t2 = t2 + p.k_shaft_out * (s[5] - fe[2]) + p.d_shaft_out * (s[11] - fe[3])
+        tau_in, tau_out = shaft_torques(s, p, (0.0, 0.0, 0.0, 0.0) if far_ends is None else far_ends)
+        T1, t2 = T1 + tau_in, t2 + tau_out
     m = pm.mass
     return [s[6], s[7], s[8], s[9], s[10], s[11],
             (-fnet * cb - kb * s[0] - cbr * s[6]) / m[0],

@@ -352,15 +352,9 @@ def mesh_outputs(x, table, params: DynamicParameters | None = None, far_ends=Non
     f = m["F"]
     shafts = {}
     if far_ends is not None:
-        fe = np.asarray(far_ends, dtype=float)
-        fe = fe if fe.shape[-1:] == (4,) else np.moveaxis(fe, 0, -1)
-        p = pm.params
-        zero = np.zeros(np.broadcast_shapes(fe.shape[:-1], x.shape[:-1]))
-        # an absent shaft's far end is not read (as shaft_torques): 0, also for non-finite far ends
-        shafts = {"tau_in": p.k_shaft_in * (fe[..., 0] - x[..., 2]) + p.d_shaft_in * (fe[..., 1] - x[..., 8])
-                  if (p.k_shaft_in or p.d_shaft_in) else zero,
-                  "tau_out": p.k_shaft_out * (x[..., 5] - fe[..., 2]) + p.d_shaft_out * (x[..., 11] - fe[..., 3])
-                  if (p.k_shaft_out or p.d_shaft_out) else zero}
+        from .statics import shaft_torque_arrays  # here: statics imports this module (via propagator)
+
+        shafts = dict(zip(("tau_in", "tau_out"), shaft_torque_arrays(x, pm, far_ends)))
     return {**shafts,
         "F_mesh": f, "dte": m["delta"], "k_mesh": m["k_mesh"], "phase": m["phase"], "e": m["e"],
         "contact_state": m["contact_state"],
