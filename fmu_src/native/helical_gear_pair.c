@@ -926,7 +926,7 @@ void model_outputs(const Model *m, const double *values, const double *s, double
                           : 0.0;
 }
 
-/* Setting a far-end input restarts its age (the host knows the far end now); without shafts
+/* Setting any far-end input restarts their common age (the host knows the far ends now); without shafts
  * x[12] is left alone. */
 void model_inputs_set(const Model *m, const unsigned int *vr, size_t nvr, double *state) {
     size_t i;
