@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import math
-import tempfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -65,7 +64,7 @@ class GearInfo:
 
 def gear_info(fmu, parameters=None) -> GearInfo:
     """Read a HelicalGearPair FMU: start values of its parameters and inputs, its mesh
-    table (``resources/mesh_table.npz``, checked against the build's hash) and the
+    table (``resources/``, either backend's format, checked against the build's hash) and the
     library's :func:`gearmodel.dynamics.prepare` for the FMU's parameters updated by
     ``parameters`` - the same call the slave makes at initialization."""
     import zipfile
@@ -73,7 +72,7 @@ def gear_info(fmu, parameters=None) -> GearInfo:
     from fmpy import read_model_description
 
     from gearmodel import dynamics
-    from gearmodel.mesh_table import load_table
+    from gearmodel.native_table import fmu_table
 
     md = read_model_description(str(fmu))
     start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
@@ -81,17 +80,9 @@ def gear_info(fmu, parameters=None) -> GearInfo:
     if unknown:
         raise ValueError(f"gear parameter(s) {unknown} are not parameters or inputs of {Path(fmu).name}")
     start.update({k: float(v) for k, v in (parameters or {}).items()})
-    with zipfile.ZipFile(fmu) as zf, tempfile.TemporaryDirectory(prefix="gm_gear_") as tmp:
+    with zipfile.ZipFile(fmu) as zf:
         info = json.loads(zf.read(f"resources/{fmu_build.BUILD_INFO_FILE}"))
-        table_file = info.get("table_file") if isinstance(info, dict) else None
-        # as the slave: a plain file name inside resources/ (no directory part, no ..)
-        if not (isinstance(table_file, str) and table_file not in ("", ".", "..")
-                and not any(c in table_file for c in "/\\\0")):
-            raise ValueError(f"{Path(fmu).name}: table_file={table_file!r} in resources/{fmu_build.BUILD_INFO_FILE} "
-                             "is not a plain file name inside resources/")
-        path = Path(tmp) / "table.npz"
-        path.write_bytes(zf.read(f"resources/{table_file}"))
-        table = load_table(path, expected_hash=info["table_hash"])
+        table = fmu_table(info, lambda name: zf.read(f"resources/{name}"), Path(fmu).name)
     kwargs = {k: start[k] for k in fmu_build.DYNAMIC_PARAMETERS}
     if start["omega1_start"] > 0:
         kwargs["omega1"] = start["omega1_start"]

@@ -12,9 +12,10 @@ carries its C sources (``sources/``, listed in the model description) for other
 platforms and importers, and a win64 binary where a MinGW-w64 cross compiler is
 installed.
 
-The gear pair's mesh table travels in ``resources/mesh_table.bin`` (:func:`write_native_table`),
-a little-endian binary that the C code reads with bounds checks and verifies against
-its SHA-256, which is compiled into the binary (and so into the GUID).
+The gear pair's mesh table travels in ``resources/mesh_table.bin``
+(:mod:`gearmodel.native_table`), a little-endian binary that the C code reads with bounds
+checks and verifies against its SHA-256, which is compiled into the binary (and so into the
+GUID); the Python tools rebuild the table from the same file (no second copy in the FMU).
 
 References
 ----------
@@ -29,7 +30,6 @@ import hashlib
 import json
 import os
 import shutil
-import struct
 import subprocess
 import tempfile
 import uuid
@@ -37,10 +37,9 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-import numpy as np
 
 from .fmu_contract import CONTRACTS, INPUT, OUTPUT, PARAMETER, Contract
-from .mesh_table import computed_phase_count
+from .native_table import TABLE_FILE, native_table_bytes
 
 NATIVE_DIR = Path(__file__).resolve().parent.parent / "fmu_src" / "native"
 if not NATIVE_DIR.is_dir():  # installed: fmu_src ships as gearmodel.fmu_src
@@ -60,8 +59,6 @@ MODEL_SOURCES = {
 #: The model units that define model_inputs_set (model.h: their state follows the setting of
 #: inputs); the generated fmu_config.c gives every other unit the no-op.
 INPUTS_SET_UNITS = frozenset({"HelicalGearPair"})
-TABLE_FILE = "mesh_table.bin"
-TABLE_MAGIC = b"GMTABLE4"
 #: Compiler flags: C99, optimised, portable x86-64 (no -march), no FP contraction (no FMA):
 #: the C arithmetic then rounds like numpy's, and the library exports only the fmi2 symbols.
 #: -fno-trapping-math (no program-visible floating-point traps, which the FMU never enables)
@@ -114,31 +111,6 @@ def platform_folder() -> str:
 
 
 # ---------------------------------------------------------------------- mesh table
-def native_table_bytes(table) -> bytes:
-    """The gear pair's mesh table in the native format (read by helical_gear_pair.c).
-
-    Layout (little-endian): b"GMTABLE4", u32 n_phase, u32 n_mu, f64 z1, base_radius1,
-    base_radius2, base_helix_angle, path_length, torque_nominal, n_computed (the phases
-    the load-sharing model computed, before resampling), coast_phase_offset (of the teeth
-    without backlash allowance, :mod:`gearmodel.mesh_table`), f64 phase[n_phase],
-    f64 mu[n_mu], f64 k_mesh, fric_n, fric_l1, fric_l2 [n_mu][n_phase] (drive flanks),
-    the same four of the coast flanks over the coast phase (``*_coast``), f64 no_load_te,
-    no_load_te_coast [n_mu][n_phase] (the no-load errors e_0 of the modified flanks, 0 for
-    perfect ones; :mod:`gearmodel.mesh_table`), then the SHA-256 of all preceding bytes.
-    """
-    sc = table.scalars
-    body = [TABLE_MAGIC, struct.pack("<II", table.phase.size, table.mu.size),
-            struct.pack("<8d", float(sc["z1"]), float(sc["base_radius1"]), float(sc["base_radius2"]),
-                        float(sc["base_helix_angle"]), float(sc["path_length"]), float(sc["torque_nominal"]),
-                        float(computed_phase_count(table)), float(sc["coast_phase_offset"]))]
-    for a in (table.phase, table.mu, table.k_mesh, table.fric_n, table.fric_l1, table.fric_l2, table.k_mesh_coast,
-              table.fric_n_coast, table.fric_l1_coast, table.fric_l2_coast, table.no_load_te,
-              table.no_load_te_coast):
-        body.append(np.ascontiguousarray(a, dtype="<f8").tobytes())
-    data = b"".join(body)
-    return data + hashlib.sha256(data).digest()
-
-
 # ---------------------------------------------------------------------- generated sources
 def _c_string(text: str) -> str:
     return json.dumps(text)  # a valid C string literal for ASCII text
@@ -364,7 +336,6 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
         npz = Path(tmp) / "table.npz"
         mesh_table.save_table(table, npz)
         parameters, inputs = fb.fmu_defaults((mesh_table, dynamics), npz, gear, config)
-        npz_bytes = npz.read_bytes()
     data = native_table_bytes(table)
     table_sha = hashlib.sha256(data[:-32]).hexdigest()
     factor = float(config.limits.get("torque_factor", fb.DEFAULT_TORQUE_FACTOR))
@@ -375,13 +346,12 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
     starts = {**parameters, **inputs}
     guid = guid_of("native", source_hash(contract.model_name), table_sha, starts, limits, experiment)
     info = {"model_name": contract.model_name, "backend": "native", "version": __version__, "guid": guid,
-            "table_file": fb.TABLE_FILE, "table_hash": table.content_hash,
-            "native_table_file": TABLE_FILE, "native_table_sha256": table_sha,
+            "table_file": TABLE_FILE, "table_hash": table.content_hash, "native_table_sha256": table_sha,
             "gear": gear.to_dict(), "table_options": table.options, "parameters": parameters, "inputs": inputs,
             "torque_limit": limits}
     return package_fmu(
         contract, starts, guid, fb.gear_description(gear), __version__, out_dir,
-        resources={TABLE_FILE: data, fb.TABLE_FILE: npz_bytes, fb.BUILD_INFO_FILE: json.dumps(info, indent=1, sort_keys=True).encode()},
+        resources={TABLE_FILE: data, fb.BUILD_INFO_FILE: json.dumps(info, indent=1, sort_keys=True).encode()},
         resource_sha256=table_sha, ranges={**{k: (-v, v, False, False) for k, v in limits.items()},
                                            **backlash_range(contract, table)},
         experiment={"startTime": experiment["start_time"], "stopTime": experiment["stop_time"],

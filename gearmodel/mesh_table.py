@@ -391,6 +391,15 @@ def table_from_bytes(raw: bytes, source: str = "<bytes>", expected_hash: str | N
         header = json.loads(bytes(data.pop("meta")).decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ValueError(f"mesh table {source!r} has a corrupt header: {exc}") from None
+    return table_from_parts(header, data, source, expected_hash)
+
+
+def table_from_parts(header: dict, data: dict, source: str, expected_hash: str | None = None) -> MeshTable:
+    """The table of a file's JSON ``header`` (with its ``content_hash``) and arrays ``data``
+    (name -> array), as read from a ``.npz`` or a native FMU's table file
+    (:mod:`gearmodel.native_table`): ``ValueError`` for another format or version, other
+    arrays, or a content hash that differs from the stored one or from ``expected_hash``."""
+    header = dict(header)
     if header.get("format") != FORMAT_NAME:
         raise ValueError(f"mesh table {source!r}: format {header.get('format')!r} is not {FORMAT_NAME!r}")
     if header.get("format_version") != FORMAT_VERSION:

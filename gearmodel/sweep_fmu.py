@@ -10,7 +10,7 @@ Dask worker) keeps, keyed by the SHA-256 of the FMU's bytes (:func:`open_gear_fm
   exits;
 * its model description, value references and start values, and its mesh table
   (``resources/<table_file>``, checked against the build's ``table_hash`` by
-  :func:`gearmodel.mesh_table.load_table`; no pickle anywhere);
+  :func:`gearmodel.native_table.fmu_table`, either backend's format; no pickle anywhere);
 * ``fmpy`` ``FMU2Slave`` objects (the loaded shared library), reused point after point: each
   point instantiates and frees its own FMU instance.
 
@@ -207,7 +207,7 @@ def _unpack(data: bytes, digest: str) -> GearFmu:
     from fmpy import platform, read_model_description
 
     from gearmodel import fmu_build
-    from gearmodel.mesh_table import load_table
+    from gearmodel.native_table import fmu_table
 
     folder = Path(tempfile.mkdtemp(prefix=digest[:16] + "-", dir=_private_root()))
     written = []
@@ -232,13 +232,7 @@ def _unpack(data: bytes, digest: str) -> GearFmu:
     except zipfile.BadZipFile:
         raise ValueError("the FMU's bytes are not a zip archive") from None
     info = json.loads((unzipped / "resources" / fmu_build.BUILD_INFO_FILE).read_text(encoding="utf-8"))
-    table_file = info.get("table_file") if isinstance(info, dict) else None
-    # as the slave: a plain file name inside resources/ (no directory part, no ..)
-    if not (isinstance(table_file, str) and table_file not in ("", ".", "..")
-            and not any(c in table_file for c in "/\\\0")):
-        raise ValueError(f"table_file={table_file!r} in resources/{fmu_build.BUILD_INFO_FILE} is not a plain file "
-                         "name inside resources/")
-    table = load_table(unzipped / "resources" / table_file, expected_hash=info["table_hash"])
+    table = fmu_table(info, lambda name: (unzipped / "resources" / name).read_bytes(), "the FMU")
     md = read_model_description(str(unzipped / "modelDescription.xml"))
     files = tuple((str(p), _identity(os.lstat(p))) for p in written)
     return GearFmu(digest=digest, data=data, folder=str(folder), archive=str(archive), md=md,

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import pytest
 
+from gearmodel import native_table
 from gearmodel.fmu_native import find_compiler
 
 NATIVE_TESTS = Path(__file__).resolve().parent / "native"
@@ -297,9 +298,6 @@ def test_plain_c_host_on_a_small_thread_stack(host, extracted):
     assert (_host_outputs(exe, fmu_dir, "--stack-kib", str(SMALL_STACK_KIB)) == _host_outputs(exe, fmu_dir))
 
 
-#: Header scalars of mesh_table.bin (gear_table.h): index among the eight f64 after the counts.
-TABLE_SCALARS = ("z1", "base_radius1", "base_radius2", "base_helix_angle", "path_length", "torque_nominal",
-                 "n_computed", "coast_phase_offset")
 
 
 @pytest.mark.parametrize("scalar, value", [(None, None), ("z1", math.inf), ("base_radius1", math.inf),
@@ -315,7 +313,7 @@ def test_table_reader_refuses_forged_gear_scalars(scalar, value, cc, extracted, 
 
     data = bytearray((extracted["HelicalGearPair"] / "resources" / "mesh_table.bin").read_bytes())
     if scalar is not None:
-        struct.pack_into("<d", data, 16 + 8 * TABLE_SCALARS.index(scalar), value)
+        struct.pack_into("<d", data, native_table.SCALARS_OFFSET + 8 * native_table.SCALARS.index(scalar), value)
         data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
     (tmp_path / "mesh_table.bin").write_bytes(bytes(data))
     src = extracted["HelicalGearPair"] / "sources"

@@ -10,11 +10,18 @@
 #include "gear_table.h"
 #include "sha256.h"
 
-#define TABLE_MAGIC "GMTABLE4"
+#define TABLE_MAGIC "GMTABLE5"
+#define HEADER_BYTES 24
+#define HAS_NO_LOAD_TE 1u
 /* f64 scalars of the header and (n_mu, n_phase) rows of the table: drive k, fric_n, fric_l1,
- * fric_l2, then the same of the coast flanks, then the no-load errors of both */
+ * fric_l2, then the same of the coast flanks (N_C_ROWS, always stored), then the no-load errors
+ * of both (N_ROWS - N_C_ROWS: stored if flags has HAS_NO_LOAD_TE, else 0); the Python readers'
+ * part: N_PY_ROWS rows (ste, ste_coast), a phase row (contact_length) and the JSON header */
 #define N_SCALARS 8
+#define N_C_ROWS 8
 #define N_ROWS 10
+#define N_PY_ROWS 2
+#define MAX_HEADER_LEN (1ul << 20)
 /* the largest no-load error [m]: 1 m, beyond any flank modification (MicroGeometry allows 1 mm
  * per amount) and finite */
 #define MAX_NO_LOAD_ERROR 1.0
@@ -36,7 +43,8 @@ static int read_file(const char *path, const ModelAllocator *al, unsigned char *
         return 1;
     }
     /* Bounded before allocating: the largest table the format allows. */
-    if ((unsigned long)n > 16ul + 8ul * (N_SCALARS + MAX_PHASE + MAX_MU + N_ROWS * 4000000ul) + SHA256_DIGEST) {
+    if ((unsigned long)n > HEADER_BYTES + 8ul * (N_SCALARS + 2ul * MAX_PHASE + MAX_MU + (N_ROWS + N_PY_ROWS) * 4000000ul)
+                               + MAX_HEADER_LEN + SHA256_DIGEST) {
         fclose(f);
         snprintf(msg, len, "%s is too large (%ld bytes) to be a mesh table", path, n);
         return 1;
@@ -67,7 +75,8 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
                        size_t len) {
     unsigned char digest[SHA256_DIGEST];
     char hex[2 * SHA256_DIGEST + 1];
-    size_t np, nm, expected, i, grid;
+    size_t np, nm, expected, i, grid, stored;
+    unsigned long flags, header_len;
     double sc[N_SCALARS];
     const unsigned char *p;
     uint16_t one = 1;
@@ -75,19 +84,28 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
         snprintf(msg, len, "the mesh table format is little-endian; this host is not");
         return 1;
     }
-    if (size < 16 + SHA256_DIGEST || memcmp(d, TABLE_MAGIC, 8) != 0) {
+    if (size < HEADER_BYTES + SHA256_DIGEST || memcmp(d, TABLE_MAGIC, 8) != 0) {
         snprintf(msg, len, "%s is not a gearmodel mesh table (format %s)", TABLE_FILE, TABLE_MAGIC);
         return 1;
     }
     np = le32(d + 8);
     nm = le32(d + 12);
+    flags = le32(d + 16);
+    header_len = le32(d + 20);
     if (np < 2 || np > MAX_PHASE || nm < 1 || nm > MAX_MU || np * nm > 4000000u) {
         snprintf(msg, len, "%s has %lu phases and %lu friction coefficients; allowed: 2..%d and 1..%d",
                  TABLE_FILE, (unsigned long)np, (unsigned long)nm, MAX_PHASE, MAX_MU);
         return 1;
     }
+    if ((flags & ~HAS_NO_LOAD_TE) != 0 || header_len > MAX_HEADER_LEN) {
+        snprintf(msg, len, "%s has flags %lu and a header of %lu bytes; allowed: flags 0..%u, at most %lu bytes",
+                 TABLE_FILE, flags, header_len, HAS_NO_LOAD_TE, MAX_HEADER_LEN);
+        return 1;
+    }
     grid = np * nm;
-    expected = 16 + 8 * (N_SCALARS + np + nm + N_ROWS * grid) + SHA256_DIGEST;
+    stored = (flags & HAS_NO_LOAD_TE) ? N_ROWS : N_C_ROWS;   /* rows this reader takes from the file */
+    expected = HEADER_BYTES + 8 * (N_SCALARS + np + nm + stored * grid + N_PY_ROWS * grid + np) + header_len
+               + SHA256_DIGEST;
     if (size != expected) {
         snprintf(msg, len, "%s has %lu bytes, expected %lu (truncated or damaged)", TABLE_FILE,
                  (unsigned long)size, (unsigned long)expected);
@@ -99,7 +117,7 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
         snprintf(msg, len, "%s does not match the SHA-256 this FMU was built with (damaged or replaced)", TABLE_FILE);
         return 1;
     }
-    p = d + 16;
+    p = d + HEADER_BYTES;
     memcpy(sc, p, sizeof sc);
     p += sizeof sc;
     m->n_phase = (int)np;
@@ -108,12 +126,13 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
     m->torque_nominal = sc[5];
     m->n_computed = sc[6];
     m->coast_phase0 = sc[7];
+    /* zeroed: the no-load errors of perfect flanks, when the file does not store them */
     m->phase = (double *)al->calloc_fn(np + nm + N_ROWS * grid, sizeof(double));
     if (m->phase == NULL) {
         snprintf(msg, len, "out of memory for the mesh table");
         return 1;
     }
-    memcpy(m->phase, p, (np + nm + N_ROWS * grid) * sizeof(double));
+    memcpy(m->phase, p, (np + nm + stored * grid) * sizeof(double));
     m->mu = m->phase + np;
     m->k = m->mu + nm;
     m->fn = m->k + grid;

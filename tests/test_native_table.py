@@ -1,0 +1,111 @@
+"""The native FMU's mesh-table file (gearmodel.native_table): the one table both the C model
+unit and the Python tools read. Exact round trips (the rebuilt table's content hash is the
+build's), the size the format states, and damaged or foreign files refused. The C reader's side
+of the same files: tests/test_fmu_native_c.py and the conformance program."""
+import dataclasses
+import hashlib
+import json
+import struct
+import zipfile
+
+import numpy as np
+import pytest
+
+from gearmodel import native_table as nt
+from gearmodel.load_sharing import MeshOptions
+from gearmodel.mesh_table import mesh_stiffness_table
+
+
+@pytest.fixture(scope="module")
+def table():
+    return mesh_stiffness_table(options=MeshOptions(n_phase=64, mu_grid=(0.0, 0.1, 0.2)))
+
+
+def _size(n_phase, n_mu, rows, header_len):
+    """The file size the layout of the module docstring gives (counted here, not by the writer)."""
+    return 24 + 8 * (8 + 2 * n_phase + n_mu + rows * n_mu * n_phase) + header_len + 32
+
+
+def _assert_same(back, table):
+    for name, arr in table.arrays().items():
+        a, b = np.asarray(getattr(back, name)), np.asarray(arr)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), name   # bit for bit (signs of zeros too)
+    assert back.scalars == table.scalars and back.gear == table.gear and back.options == table.options
+    assert back.content_hash == table.content_hash
+
+
+def test_perfect_flanks_round_trip_exactly_without_the_zero_rows(table):
+    raw = nt.native_table_bytes(table)
+    n_phase, n_mu, flags, header_len = struct.unpack_from("<IIII", raw, 8)
+    assert raw[:8] == b"GMTABLE5" and (n_phase, n_mu, flags) == (64, 3, 0)
+    assert len(raw) == _size(64, 3, 8 + 2, header_len)   # 8 rows for C, ste and ste_coast; no e_0 rows
+    assert hashlib.sha256(raw[:-32]).digest() == raw[-32:]
+    header = json.loads(raw[-32 - header_len:-32].decode())
+    assert header["content_hash"] == table.content_hash and header["gear"]["z1"] == 31
+    _assert_same(nt.table_from_native_bytes(raw, expected_hash=table.content_hash), table)
+
+
+@pytest.mark.parametrize("e0", ["ripple", "negative zero"])
+def test_no_load_errors_are_stored_when_any_byte_is_not_zero(table, e0):
+    """Modified flanks (a no-load error ripple) store both e_0 rows; so does an all -0.0 row,
+    which is numerically zero but would come back as +0.0 (another content hash)."""
+    shape = table.k_mesh.shape
+    if e0 == "ripple":
+        row = 2e-6 * np.sin(2 * np.pi * np.arange(shape[1]) / shape[1]) * np.ones((shape[0], 1))
+    else:
+        row = np.full(shape, -0.0)
+    modified = dataclasses.replace(table, no_load_te=row, no_load_te_coast=row[:, ::-1].copy())
+    raw = nt.native_table_bytes(modified)
+    _, _, flags, header_len = struct.unpack_from("<IIII", raw, 8)
+    assert flags == nt.HAS_NO_LOAD_TE and len(raw) == _size(64, 3, 8 + 2 + 2, header_len)
+    _assert_same(nt.table_from_native_bytes(raw), modified)
+
+
+def _resealed(raw: bytes, at: int, fmt: str, value) -> bytes:
+    data = bytearray(raw)
+    struct.pack_into(fmt, data, at, value)
+    data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
+    return bytes(data)
+
+
+def test_damaged_or_foreign_files_are_refused(table):
+    raw = nt.native_table_bytes(table)
+    flipped = bytearray(raw)
+    flipped[len(raw) // 2] ^= 0x10
+    cases = [
+        (raw[:-1], "expected"),                                      # truncated
+        (raw + b"\0", "expected"),                                   # one byte appended
+        (bytes(flipped), "does not match its SHA-256"),             # a byte changed, the seal not
+        (b"GMTABLE4" + raw[8:], "not a gearmodel native mesh table"),
+        (b"PK\3\4" + raw[4:], "not a gearmodel native mesh table"),
+        (_resealed(raw, 16, "<I", 2), "outside the format's ranges"),          # unknown flag
+        (_resealed(raw, 20, "<I", nt.MAX_HEADER + 1), "outside the format's ranges"),
+        (_resealed(raw, 8, "<I", 1), "outside the format's ranges"),           # one phase
+        (_resealed(raw, 16, "<I", 1), "expected"),                   # claims e_0 rows it lacks
+    ]
+    for data, message in cases:
+        with pytest.raises(ValueError, match=message):
+            nt.table_from_native_bytes(data)
+    with pytest.raises(ValueError, match="expected 0123456789ab"):
+        nt.table_from_native_bytes(raw, expected_hash="0123456789ab" + "0" * 52)
+    # a resealed change of an array: the SHA-256 is right, the header's content hash is not
+    forged = _resealed(raw, nt.SCALARS_OFFSET + 8 * (len(nt.SCALARS) + 64 + 3), "<d", 1.0)
+    with pytest.raises(ValueError, match="corrupt: content hash"):
+        nt.table_from_native_bytes(forged)
+
+
+def test_native_fmu_carries_one_table_that_both_readers_take(native_fmu):
+    """The native FMU ships resources/mesh_table.bin alone (no .npz copy); the Python readers'
+    fmu_table rebuilds from it the table whose content hash the build recorded."""
+    with zipfile.ZipFile(native_fmu) as zf:
+        resources = sorted(n for n in zf.namelist() if n.startswith("resources/"))
+        info = json.loads(zf.read("resources/gearpair_build.json"))
+        rebuilt = nt.fmu_table(info, lambda name: zf.read(f"resources/{name}"), "HelicalGearPair.fmu")
+        raw = zf.read("resources/mesh_table.bin")
+    assert resources == ["resources/gearpair_build.json", "resources/mesh_table.bin"]
+    assert info["table_file"] == "mesh_table.bin" and rebuilt.content_hash == info["table_hash"]
+    assert hashlib.sha256(raw[:-32]).hexdigest() == info["native_table_sha256"]
+    for bad, message in (({**info, "table_file": "../mesh_table.bin"}, "not a plain file name"),
+                         ({**info, "table_hash": None}, "not a content hash")):
+        with pytest.raises(ValueError, match=message):
+            nt.fmu_table(bad, lambda name: raw, "HelicalGearPair.fmu")
