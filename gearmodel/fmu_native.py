@@ -269,17 +269,19 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
                                compiled_sources(name),
                                experiment)
         tmp_fmu = out_dir / f".{name}.{os.getpid()}.native.fmu"
-        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_DEFLATED) as z:
+        # Every member stored, not deflated: importers unpack the FMU at every instantiation
+        # (libcosim at every execution, into a fresh directory), and a stored member is a copy
+        # where a deflated one is inflated too: libcosim loads the gear FMU in about 10 ms
+        # instead of 12, a component in 3 instead of 4 (docs/drivetrain.md, "Examples and
+        # benchmarks"). The archives grow from 0.06 to 0.17 MB (components) and by 0.3 MB (gear).
+        with zipfile.ZipFile(tmp_fmu, "w", zipfile.ZIP_STORED) as z:
             z.writestr("modelDescription.xml", md)
             for arc, path in binaries.items():
                 z.write(path, arc)
             for f in source_names:
                 z.write(src / f, f"sources/{f}")
-            # resources stored, not deflated: the mesh tables (the bulk of the FMU, an npz already
-            # compressed) are then unpacked by a copy, which every importer does at every
-            # instantiation (libcosim: 42 ms -> see docs/drivetrain.md, "Examples and benchmarks")
             for f, data in (resources or {}).items():
-                z.writestr(f"resources/{f}", data, compress_type=zipfile.ZIP_STORED)
+                z.writestr(f"resources/{f}", data)
         final = out_dir / f"{name}.fmu"
         os.replace(tmp_fmu, final)
     return final

@@ -360,9 +360,51 @@ def libcosim_run(execution, n: int, h_ns: int, columns: dict, timings: dict | No
         timings["run_s"] = time.perf_counter() - start
     rows = np.empty((n, len(columns) + 1))
     rows[:, 0] = np.arange(1, n + 1) * h_ns * 1e-9
+    read = real_samples_reader(observer)
     for j, (name, (idx, ref)) in enumerate(columns.items()):
-        times, steps, values = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n)
+        steps, values = read(idx, ref, n)
         if len(values) != n or list(steps[:1]) != [1] or steps[-1] != n:
             raise RuntimeError(f"libcosim recorded {len(values)} of {n} samples of {name}")
         rows[:, j + 1] = values
     return structured_result(["time"] + list(columns), rows)
+
+
+def real_samples_reader(observer, direct: bool = True):
+    """``read(slave index, value reference, n) -> (steps, values)``: the first ``n`` samples (from
+    step 1) of a Real variable of libcosimpy's time-series ``observer``, as numpy arrays.
+
+    Direct (the default where libcosimpy's observer holds its libcosimc pointer as in
+    libcosimpy 0.0.x): one call of libcosimc's ``cosim_observer_slave_get_real_samples`` per
+    column into numpy buffers, through a function object of its own (libcosimpy's is left as
+    it is). libcosimpy's ``time_series_real_samples`` builds a new ctypes array type and
+    function signature per call and converts the samples to lists: about 0.15 ms per column
+    of a 400-step run, 4 ms for a drivetrain's 26 outputs, a tenth of its 0.4 s run-up. Where
+    the pointer is not found (another libcosimpy), or ``direct`` is False, libcosimpy's method
+    (the same samples; tests/test_drivetrain.py compares both)."""
+    import ctypes
+
+    pointer = getattr(observer, "_CosimObserver__ptr", None) if direct else None
+    function = None
+    if pointer is not None:
+        try:
+            from libcosimpy._internal import libcosimc
+            function = libcosimc()["cosim_observer_slave_get_real_samples"]   # a new function object
+        except (ImportError, AttributeError, OSError):
+            function = None
+    if function is None:
+        def read(idx, ref, n):
+            _, steps, values = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n)
+            return np.asarray(steps, dtype=np.int64), np.asarray(values, dtype=float)
+        return read
+    function.restype = ctypes.c_int64
+    function.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64, ctypes.c_size_t,
+                         ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+    address = ctypes.cast(pointer, ctypes.c_void_p)
+
+    def read(idx, ref, n):
+        values, steps, times = np.empty(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
+        got = function(address, idx, ref, 1, n, values.ctypes.data, steps.ctypes.data, times.ctypes.data)
+        if not 0 <= got <= n:
+            raise RuntimeError(f"libcosim could not return the samples of slave {idx} variable {ref} (status {got})")
+        return steps[:got], values[:got]
+    return read

@@ -488,6 +488,22 @@ def test_gear_carrying_its_shafts_libcosim_equals_the_fmpy_master(in_gear):
         assert np.max(np.abs(a[n][1:] - c[n])) <= 1e-7 * np.ptp(c[n]) + 1e-300, n
 
 
+def test_libcosim_samples_read_directly_equal_libcosimpys(in_gear, monkeypatch):
+    """The run's samples read by one libcosimc call per column into numpy (the default) equal,
+    bit for bit, those libcosimpy's own time_series_real_samples returns (a second run of the
+    same execution, deterministic: libcosim is bit-reproducible, test above). The installed
+    libcosimpy must take the direct path, else this test would compare the fallback with itself."""
+    from libcosimpy.CosimObserver import CosimObserver
+
+    observer = CosimObserver.create_time_series(buffer_size=8)
+    assert getattr(observer, "_CosimObserver__ptr", None) is not None
+    direct = ssp.real_samples_reader
+    monkeypatch.setattr(ssp, "real_samples_reader", lambda obs: direct(obs, direct=False))
+    by_libcosimpy = dt.simulate_libcosim(in_gear["assembly"], T_RUN, H_IN_GEAR)
+    for n in in_gear["libcosim"].dtype.names:
+        np.testing.assert_array_equal(by_libcosimpy[n], in_gear["libcosim"][n], err_msg=n)
+
+
 def test_gear_carrying_its_shafts_runs_from_its_ssp_archive(in_gear, fmus):
     """The three-FMU assembly as an SSP archive: libcosim on it equals libcosim on the assembly
     to the bit (the same execution), fmpy.ssp equals the master with its zero first-step inputs
