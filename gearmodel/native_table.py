@@ -4,10 +4,11 @@ One file serves both readers of a native FMU's table: the C model unit
 (``fmu_src/native/gear_table.c``), which checks its size, its SHA-256 and its values before
 use, and the Python tools that need the FMU's own :class:`~gearmodel.mesh_table.MeshTable`
 (:func:`gearmodel.drivetrain.gear_info`, :mod:`gearmodel.sweep_fmu`), which rebuild the table
-losslessly from it and check its content hash. A second copy of the table in the FMU (the
-``.npz`` of the pythonfmu backend) would double what every importer unpacks at every
-instantiation; libcosim does that for each execution (docs/drivetrain.md, "Examples and
-benchmarks").
+from it and check its content hash. What the readers can form exactly is left out (the coast
+rows of symmetric teeth, the zero no-load errors of perfect flanks; flags say so), and the FMU
+carries no second copy of the table (the ``.npz`` of the pythonfmu backend): every importer
+unpacks the FMU at every instantiation, libcosim for each execution (docs/drivetrain.md,
+"Examples and benchmarks"). The rebuilt table is bit for bit the written one.
 
 Layout (little-endian; ``gear_table.h`` states the same):
 
@@ -16,14 +17,17 @@ Layout (little-endian; ``gear_table.h`` states the same):
   n_computed (the phases the load-sharing model computed, before resampling),
   coast_phase_offset (:mod:`gearmodel.mesh_table`);
 * f64 phase[n_phase], mu[n_mu];
-* f64 k_mesh, fric_n, fric_l1, fric_l2 [n_mu][n_phase] of the drive flanks, then the same four
-  of the coast flanks over the coast phase (``*_coast``);
+* f64 k_mesh, fric_n, fric_l1, fric_l2 [n_mu][n_phase] of the drive flanks;
+* if flags bit 1 (:data:`HAS_COAST_ROWS`): the same four of the coast flanks over the coast phase
+  (``*_coast``); without it the teeth are symmetric and the coast rows are the mirror of the
+  drive rows (:func:`gearmodel.mesh_table.coast_rows`: the same k, the friction factors
+  negated, exact), which the readers form;
 * if flags bit 0 (:data:`HAS_NO_LOAD_TE`): f64 no_load_te, no_load_te_coast [n_mu][n_phase], the
   no-load transmission errors e_0 [m] of modified flanks; without it both are 0 (perfect
-  flanks: every byte zero, so the rebuilt table is bit-identical);
-* what the C code does not use: f64 ste, ste_coast [n_mu][n_phase], contact_length[n_phase],
-  and the table's JSON header (:meth:`MeshTable.header` with its ``content_hash``, UTF-8,
-  header_len bytes);
+  flanks);
+* what the C code does not use: f64 ste [n_mu][n_phase], ste_coast (with the coast rows only),
+  contact_length[n_phase], and the table's JSON header (:meth:`MeshTable.header` with its
+  ``content_hash``, UTF-8, header_len bytes);
 * the SHA-256 of all preceding bytes.
 
 References
@@ -38,45 +42,59 @@ import struct
 
 import numpy as np
 
-from .mesh_table import MeshTable, computed_phase_count, table_from_bytes, table_from_parts
+from .mesh_table import MeshTable, coast_rows, computed_phase_count, table_from_bytes, table_from_parts
 
 TABLE_FILE = "mesh_table.bin"
 TABLE_MAGIC = b"GMTABLE5"
 #: flags bit 0: the no-load transmission error rows are stored (else they are all 0).
 HAS_NO_LOAD_TE = 1
+#: flags bit 1: the coast rows are stored (else they are the mirror of the drive rows).
+HAS_COAST_ROWS = 2
 #: The f64 scalars after the counts, in file order.
 SCALARS = ("z1", "base_radius1", "base_radius2", "base_helix_angle", "path_length", "torque_nominal",
            "n_computed", "coast_phase_offset")
 #: Byte offset of the first scalar.
 SCALARS_OFFSET = 24
-#: The rows the C code reads, in file order, and the rows only the Python readers need.
-C_ROWS = ("k_mesh", "fric_n", "fric_l1", "fric_l2", "k_mesh_coast", "fric_n_coast", "fric_l1_coast",
-          "fric_l2_coast")
+#: The rows the C code reads, in file order (the coast ones and the no-load errors if flagged),
+#: and the rows only the Python readers need.
+DRIVE_ROWS = ("k_mesh", "fric_n", "fric_l1", "fric_l2")
+COAST_ROWS = tuple(name + "_coast" for name in DRIVE_ROWS)
 NO_LOAD_ROWS = ("no_load_te", "no_load_te_coast")
-PYTHON_ROWS = ("ste", "ste_coast")
+#: The drive rows that the coast rows of symmetric teeth mirror (with ste).
+MIRRORED = (*DRIVE_ROWS, "ste")
 #: The largest JSON header the readers accept [bytes] (the paper table's is about 1.6 kB).
 MAX_HEADER = 1 << 20
 _DIGEST = 32
 
 
-def _all_zero(a: np.ndarray) -> bool:
-    """Every byte of the float64 array zero (+0.0 only: -0.0 would not survive the rebuild)."""
-    return not np.ascontiguousarray(a, dtype="<f8").view(np.uint64).any()
+def _same_bytes(a, b) -> bool:
+    """Bit for bit equal float64 arrays (a -0.0 is not a +0.0: it would not survive the rebuild)."""
+    return np.ascontiguousarray(a, dtype="<f8").tobytes() == np.ascontiguousarray(b, dtype="<f8").tobytes()
+
+
+def _layout(flags: int) -> tuple:
+    """The (n_mu, n_phase) rows of a file with ``flags``, in file order."""
+    return (*DRIVE_ROWS, *(COAST_ROWS if flags & HAS_COAST_ROWS else ()),
+            *(NO_LOAD_ROWS if flags & HAS_NO_LOAD_TE else ()),
+            "ste", *(("ste_coast",) if flags & HAS_COAST_ROWS else ()))
 
 
 def native_table_bytes(table: MeshTable) -> bytes:
     """``table`` in the native format (module docstring)."""
     sc = table.scalars
-    has_e0 = not all(_all_zero(getattr(table, name)) for name in NO_LOAD_ROWS)
+    mirror = coast_rows({name: getattr(table, name) for name in MIRRORED})
+    flags = (0 if all(_same_bytes(getattr(table, name), np.zeros(table.k_mesh.shape)) for name in NO_LOAD_ROWS)
+             else HAS_NO_LOAD_TE)
+    if not all(_same_bytes(getattr(table, name), row) for name, row in mirror.items()):
+        flags |= HAS_COAST_ROWS
     header = table.header()
     header["content_hash"] = table.content_hash
     meta = json.dumps(header, sort_keys=True).encode()
     values = {**{k: float(sc[k]) for k in SCALARS if k != "n_computed"},
               "n_computed": float(computed_phase_count(table))}
-    body = [TABLE_MAGIC, struct.pack("<IIII", table.phase.size, table.mu.size, HAS_NO_LOAD_TE if has_e0 else 0,
-                                     len(meta)),
+    body = [TABLE_MAGIC, struct.pack("<IIII", table.phase.size, table.mu.size, flags, len(meta)),
             struct.pack("<8d", *(values[k] for k in SCALARS))]
-    rows = ("phase", "mu", *C_ROWS, *(NO_LOAD_ROWS if has_e0 else ()), *PYTHON_ROWS, "contact_length")
+    rows = ("phase", "mu", *_layout(flags), "contact_length")
     body += [np.ascontiguousarray(getattr(table, name), dtype="<f8").tobytes() for name in rows]
     body.append(meta)
     data = b"".join(body)
@@ -91,11 +109,12 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
     if len(raw) < SCALARS_OFFSET + _DIGEST or raw[:8] != TABLE_MAGIC:
         raise ValueError(f"mesh table {source!r} is not a gearmodel native mesh table (format {TABLE_MAGIC.decode()})")
     n_phase, n_mu, flags, header_len = struct.unpack_from("<IIII", raw, 8)
-    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024) or flags & ~HAS_NO_LOAD_TE or header_len > MAX_HEADER:
+    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024) or flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS) \
+            or header_len > MAX_HEADER:
         raise ValueError(f"mesh table {source!r}: n_phase={n_phase}, n_mu={n_mu}, flags={flags}, "
                          f"header_len={header_len} are outside the format's ranges")
-    n_rows = len(C_ROWS) + len(PYTHON_ROWS) + (len(NO_LOAD_ROWS) if flags & HAS_NO_LOAD_TE else 0)
-    size = SCALARS_OFFSET + 8 * (len(SCALARS) + 2 * n_phase + n_mu + n_rows * n_mu * n_phase) + header_len + _DIGEST
+    rows = _layout(flags)
+    size = SCALARS_OFFSET + 8 * (len(SCALARS) + 2 * n_phase + n_mu + len(rows) * n_mu * n_phase) + header_len + _DIGEST
     if len(raw) != size:
         raise ValueError(f"mesh table {source!r} has {len(raw)} bytes, expected {size} (truncated or damaged)")
     if hashlib.sha256(raw[:-_DIGEST]).digest() != raw[-_DIGEST:]:
@@ -110,13 +129,12 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
 
     grid = (n_mu, n_phase)
     data = {"phase": take(n_phase, (n_phase,)), "mu": take(n_mu, (n_mu,))}
-    data.update({name: take(n_mu * n_phase, grid) for name in C_ROWS})
-    if flags & HAS_NO_LOAD_TE:
-        data.update({name: take(n_mu * n_phase, grid) for name in NO_LOAD_ROWS})
-    else:
-        data.update({name: np.zeros(grid) for name in NO_LOAD_ROWS})
-    data.update({name: take(n_mu * n_phase, grid) for name in PYTHON_ROWS})
+    data.update({name: take(n_mu * n_phase, grid) for name in rows})
     data["contact_length"] = take(n_phase, (n_phase,))
+    if not flags & HAS_NO_LOAD_TE:
+        data.update({name: np.zeros(grid) for name in NO_LOAD_ROWS})
+    if not flags & HAS_COAST_ROWS:
+        data.update(coast_rows({name: data[name] for name in MIRRORED}))
     try:
         header = json.loads(raw[at:at + header_len].decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:

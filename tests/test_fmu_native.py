@@ -233,6 +233,39 @@ def test_tip_relief_gear_set_agrees_with_numpy(tip_relief):
     assert np.all(err <= ROUND_OFF), dict(zip(CONTACT_OUTPUTS, err))
 
 
+def test_asymmetric_teeth_carry_their_coast_rows_and_agree_with_numpy(tip_relief, tmp_path):
+    """Teeth whose coast flanks are not the mirror of the drive flanks (the tip-relief table
+    with its coast stiffness 3 % higher and its coast friction factors 10 % lower): the native
+    table stores the coast rows (flags: both; the C reader's other path) and the FMU driven
+    backward on the coast flanks equals the numpy stepper to ROUND_OFF over 40 ms; the Python
+    readers rebuild the same table from the FMU."""
+    import json
+    import struct
+
+    from fmpy import extract
+
+    from gearmodel import native_table
+    from gearmodel.drivetrain import gear_info
+
+    t = tip_relief.table
+    table = dataclasses.replace(t, k_mesh_coast=1.03 * t.k_mesh_coast, fric_n_coast=0.9 * t.fric_n_coast,
+                                fric_l1_coast=0.9 * t.fric_l1_coast, fric_l2_coast=0.9 * t.fric_l2_coast,
+                                ste_coast=np.array(t.ste_coast), no_load_te_coast=np.array(t.no_load_te_coast))
+    path = build_gear_pair_fmu(_tip_relief_config(), tmp_path / "dist", table=table)
+    with zipfile.ZipFile(path) as zf:
+        raw = zf.read("resources/mesh_table.bin")
+        info = json.loads(zf.read("resources/gearpair_build.json"))
+    assert struct.unpack_from("<I", raw, 16)[0] == native_table.HAS_NO_LOAD_TE | native_table.HAS_COAST_ROWS
+    assert gear_info(path).model is not None and info["table_hash"] == table.content_hash
+    built = Built(path, extract(str(path), unzipdir=str(tmp_path / "unzip")), read_model_description(str(path)),
+                  info, table)
+    T2 = built.info["inputs"]["T2"]
+    fmu, ref = _contact_runs(built, [-1000.0] * 40, [-T2] * 40, 1e-3, {"T1": -1000.0, "omega1_start": -31.56})
+    assert np.all(ref[:, -1] == -1) and np.all(fmu[:, -1] == -1)
+    err = _rel_err(fmu, ref)
+    assert np.all(err <= ROUND_OFF), dict(zip(CONTACT_OUTPUTS, err))
+
+
 # ---------------------------------------------------------------------------- components
 def test_components_equal_the_pythonfmu_components(native_components, tmp_path):
     """Same RK4 arithmetic in the same order: bit-identical outputs."""

@@ -34,11 +34,11 @@ def _assert_same(back, table):
     assert back.content_hash == table.content_hash
 
 
-def test_perfect_flanks_round_trip_exactly_without_the_zero_rows(table):
+def test_symmetric_perfect_flanks_round_trip_exactly_without_the_coast_and_zero_rows(table):
     raw = nt.native_table_bytes(table)
     n_phase, n_mu, flags, header_len = struct.unpack_from("<IIII", raw, 8)
     assert raw[:8] == b"GMTABLE5" and (n_phase, n_mu, flags) == (64, 3, 0)
-    assert len(raw) == _size(64, 3, 8 + 2, header_len)   # 8 rows for C, ste and ste_coast; no e_0 rows
+    assert len(raw) == _size(64, 3, 4 + 1, header_len)   # the 4 drive rows for C and ste: no coast, no e_0 rows
     assert hashlib.sha256(raw[:-32]).digest() == raw[-32:]
     header = json.loads(raw[-32 - header_len:-32].decode())
     assert header["content_hash"] == table.content_hash and header["gear"]["z1"] == 31
@@ -57,7 +57,28 @@ def test_no_load_errors_are_stored_when_any_byte_is_not_zero(table, e0):
     modified = dataclasses.replace(table, no_load_te=row, no_load_te_coast=row[:, ::-1].copy())
     raw = nt.native_table_bytes(modified)
     _, _, flags, header_len = struct.unpack_from("<IIII", raw, 8)
-    assert flags == nt.HAS_NO_LOAD_TE and len(raw) == _size(64, 3, 8 + 2 + 2, header_len)
+    assert flags == nt.HAS_NO_LOAD_TE and len(raw) == _size(64, 3, 4 + 2 + 1, header_len)
+    _assert_same(nt.table_from_native_bytes(raw), modified)
+
+
+@pytest.mark.parametrize("change", ["k_mesh_coast", "fric_n_coast", "ste_coast", "negative zero"])
+def test_coast_rows_are_stored_unless_they_are_the_exact_mirror(table, change):
+    """Asymmetric teeth (any coast row other than coast_rows of the drive rows, in one bit: a
+    fric_n_coast of +0.0 where the mirror of fric_n = 0.0 is -0.0) store the four coast rows for
+    C and ste_coast; the rebuilt table is the written one."""
+    coast = {name: np.array(getattr(table, name)) for name in
+             ("k_mesh_coast", "ste_coast", "fric_n_coast", "fric_l1_coast", "fric_l2_coast")}
+    if change == "negative zero":
+        fric_n = np.array(table.fric_n)
+        fric_n[0, :] = 0.0                      # mu = 0: no friction; its mirror is -0.0
+        coast["fric_n_coast"][0, :] = 0.0
+        modified = dataclasses.replace(table, fric_n=fric_n, **coast)
+    else:
+        coast[change] *= 1.01
+        modified = dataclasses.replace(table, **coast)
+    raw = nt.native_table_bytes(modified)
+    _, _, flags, header_len = struct.unpack_from("<IIII", raw, 8)
+    assert flags == nt.HAS_COAST_ROWS and len(raw) == _size(64, 3, 4 + 4 + 2, header_len)
     _assert_same(nt.table_from_native_bytes(raw), modified)
 
 
@@ -78,10 +99,11 @@ def test_damaged_or_foreign_files_are_refused(table):
         (bytes(flipped), "does not match its SHA-256"),             # a byte changed, the seal not
         (b"GMTABLE4" + raw[8:], "not a gearmodel native mesh table"),
         (b"PK\3\4" + raw[4:], "not a gearmodel native mesh table"),
-        (_resealed(raw, 16, "<I", 2), "outside the format's ranges"),          # unknown flag
+        (_resealed(raw, 16, "<I", 4), "outside the format's ranges"),          # unknown flag
         (_resealed(raw, 20, "<I", nt.MAX_HEADER + 1), "outside the format's ranges"),
         (_resealed(raw, 8, "<I", 1), "outside the format's ranges"),           # one phase
         (_resealed(raw, 16, "<I", 1), "expected"),                   # claims e_0 rows it lacks
+        (_resealed(raw, 16, "<I", 2), "expected"),                   # claims coast rows it lacks
     ]
     for data, message in cases:
         with pytest.raises(ValueError, match=message):

@@ -13,14 +13,15 @@
 #define TABLE_MAGIC "GMTABLE5"
 #define HEADER_BYTES 24
 #define HAS_NO_LOAD_TE 1u
+#define HAS_COAST_ROWS 2u
 /* f64 scalars of the header and (n_mu, n_phase) rows of the table: drive k, fric_n, fric_l1,
- * fric_l2, then the same of the coast flanks (N_C_ROWS, always stored), then the no-load errors
- * of both (N_ROWS - N_C_ROWS: stored if flags has HAS_NO_LOAD_TE, else 0); the Python readers'
- * part: N_PY_ROWS rows (ste, ste_coast), a phase row (contact_length) and the JSON header */
+ * fric_l2 (always stored), the same of the coast flanks (stored if flags has HAS_COAST_ROWS,
+ * else the mirror of the drive rows: the same k, the friction factors negated), the no-load
+ * errors of both (stored if flags has HAS_NO_LOAD_TE, else 0); N_ROWS in memory. The Python
+ * readers' part: ste (and ste_coast with the coast rows), a phase row (contact_length) and
+ * the JSON header. */
 #define N_SCALARS 8
-#define N_C_ROWS 8
 #define N_ROWS 10
-#define N_PY_ROWS 2
 #define MAX_HEADER_LEN (1ul << 20)
 /* the largest no-load error [m]: 1 m, beyond any flank modification (MicroGeometry allows 1 mm
  * per amount) and finite */
@@ -43,7 +44,7 @@ static int read_file(const char *path, const ModelAllocator *al, unsigned char *
         return 1;
     }
     /* Bounded before allocating: the largest table the format allows. */
-    if ((unsigned long)n > HEADER_BYTES + 8ul * (N_SCALARS + 2ul * MAX_PHASE + MAX_MU + (N_ROWS + N_PY_ROWS) * 4000000ul)
+    if ((unsigned long)n > HEADER_BYTES + 8ul * (N_SCALARS + 2ul * MAX_PHASE + MAX_MU + (N_ROWS + 2ul) * 4000000ul)
                                + MAX_HEADER_LEN + SHA256_DIGEST) {
         fclose(f);
         snprintf(msg, len, "%s is too large (%ld bytes) to be a mesh table", path, n);
@@ -75,7 +76,7 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
                        size_t len) {
     unsigned char digest[SHA256_DIGEST];
     char hex[2 * SHA256_DIGEST + 1];
-    size_t np, nm, expected, i, grid, stored;
+    size_t np, nm, expected, i, grid, stored, py_rows, at;
     unsigned long flags, header_len;
     double sc[N_SCALARS];
     const unsigned char *p;
@@ -97,14 +98,16 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
                  TABLE_FILE, (unsigned long)np, (unsigned long)nm, MAX_PHASE, MAX_MU);
         return 1;
     }
-    if ((flags & ~HAS_NO_LOAD_TE) != 0 || header_len > MAX_HEADER_LEN) {
+    if ((flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS)) != 0 || header_len > MAX_HEADER_LEN) {
         snprintf(msg, len, "%s has flags %lu and a header of %lu bytes; allowed: flags 0..%u, at most %lu bytes",
-                 TABLE_FILE, flags, header_len, HAS_NO_LOAD_TE, MAX_HEADER_LEN);
+                 TABLE_FILE, flags, header_len, HAS_NO_LOAD_TE | HAS_COAST_ROWS, MAX_HEADER_LEN);
         return 1;
     }
     grid = np * nm;
-    stored = (flags & HAS_NO_LOAD_TE) ? N_ROWS : N_C_ROWS;   /* rows this reader takes from the file */
-    expected = HEADER_BYTES + 8 * (N_SCALARS + np + nm + stored * grid + N_PY_ROWS * grid + np) + header_len
+    /* the rows this reader takes from the file, and those of the Python readers */
+    stored = 4 + ((flags & HAS_COAST_ROWS) ? 4 : 0) + ((flags & HAS_NO_LOAD_TE) ? 2 : 0);
+    py_rows = (flags & HAS_COAST_ROWS) ? 2 : 1;
+    expected = HEADER_BYTES + 8 * (N_SCALARS + np + nm + stored * grid + py_rows * grid + np) + header_len
                + SHA256_DIGEST;
     if (size != expected) {
         snprintf(msg, len, "%s has %lu bytes, expected %lu (truncated or damaged)", TABLE_FILE,
@@ -132,7 +135,6 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
         snprintf(msg, len, "out of memory for the mesh table");
         return 1;
     }
-    memcpy(m->phase, p, (np + nm + stored * grid) * sizeof(double));
     m->mu = m->phase + np;
     m->k = m->mu + nm;
     m->fn = m->k + grid;
@@ -144,6 +146,20 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
     m->fl2c = m->fl1c + grid;
     m->e0 = m->fl2c + grid;
     m->e0c = m->e0 + grid;
+    at = np + nm + 4 * grid;   /* the grids and the drive rows, in memory as in the file */
+    memcpy(m->phase, p, at * sizeof(double));
+    if (flags & HAS_COAST_ROWS) {
+        memcpy(m->kc, p + at * sizeof(double), 4 * grid * sizeof(double));
+        at += 4 * grid;
+    } else {   /* symmetric teeth: gearmodel.mesh_table.coast_rows, exact */
+        for (i = 0; i < grid; i++) {
+            m->kc[i] = m->k[i];
+            m->fnc[i] = -m->fn[i];
+            m->fl1c[i] = -m->fl1[i];
+            m->fl2c[i] = -m->fl2[i];
+        }
+    }
+    if (flags & HAS_NO_LOAD_TE) memcpy(m->e0, p + at * sizeof(double), 2 * grid * sizeof(double));
     for (i = 0; i < np + nm + N_ROWS * grid; i++)
         if (!isfinite(m->phase[i])) {
             snprintf(msg, len, "%s contains NaN or inf", TABLE_FILE);

@@ -5,12 +5,13 @@
  * Layout (little-endian): "GMTABLE5", u32 n_phase, u32 n_mu, u32 flags, u32 header_len,
  * f64 z1, base_radius1, base_radius2, base_helix_angle, path_length, torque_nominal,
  * n_computed, coast_phase_offset, f64 phase[n_phase], f64 mu[n_mu], f64 k_mesh, fric_n,
- * fric_l1, fric_l2 [n_mu][n_phase] of the drive flanks, the same four of the coast flanks
- * over the coast phase; if flags bit 0: f64 no_load_te, no_load_te_coast [n_mu][n_phase] (the
- * no-load transmission errors e_0 [m] of modified flanks; without it both are 0, perfect
- * flanks); then what only the Python readers use and this reader hashes and skips: f64 ste,
- * ste_coast [n_mu][n_phase], contact_length[n_phase] and the table's JSON header (header_len
- * bytes); then the SHA-256 of all preceding bytes. */
+ * fric_l1, fric_l2 [n_mu][n_phase] of the drive flanks; if flags bit 1, the same four of the
+ * coast flanks over the coast phase (else symmetric teeth: the same k, the friction factors
+ * negated); if flags bit 0, f64 no_load_te, no_load_te_coast [n_mu][n_phase] (the no-load
+ * transmission errors e_0 [m] of modified flanks; else both 0, perfect flanks); then what only
+ * the Python readers use and this reader hashes and skips: f64 ste [n_mu][n_phase], ste_coast
+ * (with bit 1), contact_length[n_phase] and the table's JSON header (header_len bytes); then
+ * the SHA-256 of all preceding bytes. */
 #ifndef GEARMODEL_GEAR_TABLE_H
 #define GEARMODEL_GEAR_TABLE_H
 
