@@ -29,7 +29,7 @@ from gearmodel.dynamics3d.fmu_build import build_native_3d, build_pythonfmu_3d
 from gearmodel.dynamics3d.table_file import load_table_3d
 from gearmodel.fmu_contract_3d import (BEARING_SPAN, GEAR_PAIR_3D_BEARING_OUTPUTS, GEAR_PAIR_3D_PARAMETERS,
                                        GEAR_PAIR_3D_STATE_OUTPUTS, HELICAL_GEAR_PAIR_3D)
-from gearmodel.fmu_native import find_compiler
+from gearmodel.fmu_native import NATIVE_DIR, find_compiler
 from gearmodel.load_sharing import MeshOptions
 
 ROUND_OFF = 1e-9
@@ -143,7 +143,7 @@ def test_both_backends_validate_and_carry_the_contract(native3d, python3d):
     assert all((x[6] is None) == (y[6] is None) and (x[6] is None or abs(float(x[6]) - float(y[6]))
                                                      <= 1e-15 * abs(float(y[6]))) for x, y in zip(a, b))
     with zipfile.ZipFile(native3d) as z:
-        assert {"resources/mesh_table_3d.bin", "sources/helical_gear_pair_3d.c"} <= set(z.namelist())
+        assert {"resources/mesh_table_3d.bin", "sources/HelicalGearPair3D.c"} <= set(z.namelist())
 
 
 # ---------------------------------------------------------------------------- numbers
@@ -329,10 +329,9 @@ def test_native_unit_is_clean_under_address_and_undefined_behaviour_sanitizers(n
     driver = tmp_path / "driver.c"
     driver.write_text(DRIVER_C)
     exe = tmp_path / "driver"
-    files = [str(src / f) for f in ("fmi2_glue.c", "sha256.c", "dense.c", "unit_support.c", "helical_gear_pair_3d.c",
-                                    "fmu_config.c")]
+    files = [str(src / "HelicalGearPair3D.c")]   # the FMU's one translation unit
     cmd = [*shlex.split(cc), "-std=c99", "-Wall", "-Wextra", "-pedantic", "-Werror", "-ffp-contract=off",
-           "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1", "-I", str(src), str(driver),
+           "-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g", "-O1", "-I", str(NATIVE_DIR), str(driver),
            *files, "-lm", "-o", str(exe)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     if proc.returncode != 0 and "asan" in proc.stderr.lower() and "cannot find" in proc.stderr.lower():

@@ -83,10 +83,19 @@ def test_fmu_carries_its_sources_and_a_checked_table(native_fmu):
     with zipfile.ZipFile(native_fmu) as zf:
         names = set(zf.namelist())
         md = zf.read("modelDescription.xml").decode()
-    for f in ("sources/fmi2_glue.c", "sources/helical_gear_pair.c", "sources/fmu_config.c",
-              "resources/mesh_table.bin", "binaries/linux64/HelicalGearPair.so"):
+        source = zf.read("sources/HelicalGearPair.c").decode()
+    assert {n for n in names if n.startswith("sources/")} == {"sources/HelicalGearPair.c"}
+    for f in ("resources/mesh_table.bin", "binaries/linux64/HelicalGearPair.so"):
         assert f in names
-    assert '<File name="helical_gear_pair.c"/>' in md and 'needsExecutionTool="false"' in md
+    assert '<File name="HelicalGearPair.c"/>' in md and 'needsExecutionTool="false"' in md
+    # the one translation unit holds every unit and header of the build, each once, in order
+    units = ["fmi2_glue.c", "sha256.c", "dense.c", "unit_support.c", "helical_gear_pair.c", "mesh_contact.c",
+             "gear_table.c", "fmu_config.c"]
+    at = [source.index(f'#line 1 "{u}"') for u in units]
+    assert at == sorted(at)
+    for f in ("fmi2_api.h", "model.h", "sha256.h", "dense.h", "gear_table.h", "mesh_contact.h", "fmu_config.h"):
+        assert source.count(f'#line 1 "{f}"') == 1, f
+    assert '#include "' not in source
 
 
 def test_guid_tracks_the_table_and_is_reproducible(native_fmu, tmp_path):

@@ -42,6 +42,7 @@ NATIVE_TESTS = Path(__file__).resolve().parent / "native"
 CONFORMANCE_C = NATIVE_TESTS / "conformance.c"
 HOST_C = NATIVE_TESTS / "host.c"
 TABLE_READER_C = NATIVE_TESTS / "table_reader.c"
+NATIVE_SRC = NATIVE_TESTS.parent.parent / "fmu_src" / "native"
 MODELS = ("HelicalGearPair", "InductionMotor", "TorsionalSpringDamper", "InertiaLoad")
 COMPONENTS = MODELS[1:]
 
@@ -124,16 +125,20 @@ def extracted(cc, work, request) -> dict:
 
 def source_files(fmu_dir: Path) -> list:
     """The C files the FMU lists in modelDescription.xml (CoSimulation/SourceFiles, FMI 2.0
-    4.3.1): what an importer compiles (fmi2_glue.c sha256.c dense.c <unit(s)> fmu_config.c)."""
+    4.3.1): what an importer compiles, its one translation unit <model>.c (every unit and the
+    generated config, gearmodel.fmu_native.single_source)."""
     root = ET.parse(fmu_dir / "modelDescription.xml").getroot()
     files = [f.get("name") for f in root.findall("./CoSimulation/SourceFiles/File")]
-    assert files and "fmu_config.c" in files and "fmi2_glue.c" in files, files
+    model = root.find("./CoSimulation").get("modelIdentifier")
+    assert files == [f"{model}.c"], files
     return files
 
 
 def _conformance_cmd(cc, fmu_dir: Path, exe: Path) -> list:
+    """The driver (its headers from fmu_src/native, the FMU's sources' origin) and the FMU's
+    shipped source."""
     src = fmu_dir / "sources"
-    return [*cc, *STRICT, *SANITIZE, "-pthread", "-I", str(src), str(CONFORMANCE_C),
+    return [*cc, *STRICT, *SANITIZE, "-pthread", "-I", str(NATIVE_SRC), str(CONFORMANCE_C),
             *(str(src / f) for f in source_files(fmu_dir)), "-lm", "-o", str(exe)]
 
 
@@ -316,7 +321,7 @@ def test_table_reader_refuses_forged_gear_scalars(scalar, value, cc, extracted, 
         struct.pack_into("<d", data, native_table.SCALARS_OFFSET + 8 * native_table.SCALARS.index(scalar), value)
         data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
     (tmp_path / "mesh_table.bin").write_bytes(bytes(data))
-    src = extracted["HelicalGearPair"] / "sources"
+    src = NATIVE_SRC   # the reader's unit as the FMU's source was made from it
     exe = tmp_path / "table_reader"
     build = _run([*cc, *STRICT, *SANITIZE, f'-DTABLE_SHA256="{hashlib.sha256(bytes(data[:-32])).hexdigest()}"',
                   "-I", src, TABLE_READER_C, src / "gear_table.c", src / "sha256.c", "-lm", "-o", exe], timeout=120)
@@ -336,7 +341,7 @@ def test_sha256_both_paths_equal_hashlib(cc, work, sanitizer_env):
     table. Exact (a digest). Built strict and under the sanitizers."""
     import hashlib
 
-    src = NATIVE_TESTS.parent.parent / "fmu_src" / "native"
+    src = NATIVE_SRC
     exe = work / "sha256_check"
     proc = _run([*cc, *STRICT, "-Werror", *SANITIZE, "-I", str(src), str(NATIVE_TESTS / "sha256_check.c"),
                  str(src / "sha256.c"), "-o", str(exe)], timeout=120)
