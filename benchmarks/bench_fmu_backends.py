@@ -128,6 +128,12 @@ def main(argv=None) -> int:
         print(f"{b:<10} {host:<16} {t:>10.4f} {args.stop_time / t:>16.1f}x")
     rtf = {f"rtf_{b}_{host.replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}": round(args.stop_time / t, 2)
            for (b, host), t in med.items()}
+    if ("native", "C host") in med and ("native", "FMU2Slave loop") in med:
+        # what fmpy's Python and ctypes add to each step (the same FMU, the same calls, in C)
+        own = (med[("native", "FMU2Slave loop")] - med[("native", "C host")]) / n
+        print(f"fmpy's own cost per step (FMU2Slave loop minus C host): {1e6 * own:.1f} us; an FMU2Slave loop "
+              f"with these calls cannot run faster than {args.step / own:.0f}x real time on this machine")
+        rtf["fmpy_own_us_per_step"] = round(1e6 * own, 2)
     print(json.dumps(rtf, sort_keys=True))
     return 0
 
