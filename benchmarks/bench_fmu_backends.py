@@ -131,8 +131,9 @@ def main(argv=None) -> int:
     if ("native", "C host") in med and ("native", "FMU2Slave loop") in med:
         # what fmpy's Python and ctypes add to each step (the same FMU, the same calls, in C)
         own = (med[("native", "FMU2Slave loop")] - med[("native", "C host")]) / n
+        ceiling = f"cannot run faster than {args.step / own:.0f}x" if own > 0 else "has no measurable ceiling"
         print(f"fmpy's own cost per step (FMU2Slave loop minus C host): {1e6 * own:.1f} us; an FMU2Slave loop "
-              f"with these calls cannot run faster than {args.step / own:.0f}x real time on this machine")
+              f"with these calls {ceiling} real time on this machine")
         rtf["fmpy_own_us_per_step"] = round(1e6 * own, 2)
     print(json.dumps(rtf, sort_keys=True))
     return 0

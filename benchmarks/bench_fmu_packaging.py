@@ -11,7 +11,7 @@ process; this checkout builds its own. Both assemblies (the run-up example with 
 gear FMU, 0.4 s at 1e-3 s, as ``bench_drivetrain.py``) then run through this checkout's
 ``simulate_libcosim`` in interleaved rounds; for the base FMUs also with libcosimpy's own sample
 reader (``real_samples_reader(direct=False)``), which the base revision used. The results of all
-runners must be identical (checked). The table gives medians: wall time, libcosim's stepping
+runners must be identical (else the script stops). The table gives medians: wall time, libcosim's stepping
 (its ``simulate_until``), the rest (fixed cost), and each FMU's size and file count. Last line:
 one JSON object with the headline figures.
 
@@ -96,17 +96,21 @@ def main():
             result = dt.simulate_libcosim(asm, T_RUN, STEP, timings=timings)
             return time.perf_counter() - t0, timings["run_s"], result
 
-        first = {name: run(*spec)[2] for name, spec in runners.items()}
-        reference = next(iter(first.values()))
-        identical = all(all((r[n] == reference[n]).all() for n in reference.dtype.names) for r in first.values())
-        walls = {name: [] for name in runners}
-        stepping = {name: [] for name in runners}
-        for r in range(rounds):
-            for name, spec in runners.items():
-                wall, step_s, _ = run(*spec)
-                walls[name].append(wall)
-                stepping[name].append(step_s)
-        ssp.real_samples_reader = direct
+        try:
+            first = {name: run(*spec)[2] for name, spec in runners.items()}
+            reference = next(iter(first.values()))
+            identical = all(all((r[n] == reference[n]).all() for n in reference.dtype.names) for r in first.values())
+            if not identical:
+                raise SystemExit("the runners' results differ: the FMUs are not the same model")
+            walls = {name: [] for name in runners}
+            stepping = {name: [] for name in runners}
+            for r in range(rounds):
+                for name, spec in runners.items():
+                    wall, step_s, _ = run(*spec)
+                    walls[name].append(wall)
+                    stepping[name].append(step_s)
+        finally:
+            ssp.real_samples_reader = direct
         sizes = {name: packing(spec[0]) for name, spec in runners.items()}
     print(f"\nlibcosim, run-up example with the shafts in the gear FMU ({T_RUN} s at {STEP:g} s), "
           f"median of {rounds} interleaved rounds; results identical: {identical}")

@@ -39,7 +39,6 @@ import zipfile
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
-
 from .fmu_contract import CONTRACTS, INPUT, OUTPUT, PARAMETER, Contract
 from .native_table import TABLE_FILE, native_table_bytes
 
@@ -236,11 +235,12 @@ def single_source(model_name: str, src_dir: Path) -> str:
     empty, so later ones are dropped), each section opened by a banner and a ``#line`` so that
     compiler messages name the original file and line.
 
-    One file, because importers unpack every file of an FMU at every instantiation (libcosim
-    for each execution): the thirteen to seventeen files of the separate sources cost libcosim
-    about 1.5 ms per FMU here, a tenth of a 0.4 s drivetrain run-up (docs/drivetrain.md,
-    "Examples and benchmarks"). The units share no file-scope name, which the strict build of
-    this file checks (a clash is a compile error)."""
+    One file, because libcosim unpacks every file of an FMU for each execution (fmpy's
+    simulate_fmu for each run): the twelve to sixteen files of the separate sources cost
+    libcosim about 1.5 ms per FMU here, a tenth of a 0.4 s drivetrain run-up (docs/drivetrain.md,
+    "Examples and benchmarks"). The units must not share a file-scope name: a clash of two
+    definitions is a compile error of this file, built strictly at every build (a macro defined
+    alike in two units, such as PI, is allowed by C and harmless)."""
     seen: set = set()
 
     def expand(name: str) -> list:
@@ -309,8 +309,8 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
             binaries[f"binaries/win64/{name}.dll"] = compile_library(name, source, stage / "lib.dll", target="win64")
         md = model_description(contract, starts, guid, description, version, [source.name], experiment)
         tmp_fmu = out_dir / f".{name}.{os.getpid()}.native.fmu"
-        # Every member stored, not deflated: importers unpack the FMU at every instantiation
-        # (libcosim at every execution, into a fresh directory), and a stored member is a copy
+        # Every member stored, not deflated: libcosim unpacks the FMU for each execution (into
+        # a fresh directory; fmpy's simulate_fmu for each run), and a stored member is a copy
         # where a deflated one is inflated too: libcosim loads the gear FMU in about 10 ms
         # instead of 12, a component in 3 instead of 4 (docs/drivetrain.md, "Examples and
         # benchmarks"). The archives grow from 0.06 to 0.17 MB (components) and by 0.3 MB (gear).
@@ -326,9 +326,14 @@ def package_fmu(contract: Contract, starts: dict, guid: str, description: str, v
     return final
 
 
+#: The form of the shipped source (:func:`single_source`); enters the GUID with the sources.
+SOURCE_LAYOUT = "single translation unit 1"
+
+
 def source_hash(model_name: str) -> str:
-    """SHA-256 over the C sources of one native FMU (enters its GUID)."""
-    h = hashlib.sha256()
+    """SHA-256 over the C sources of one native FMU and the form they are shipped and compiled
+    in (enters its GUID)."""
+    h = hashlib.sha256(SOURCE_LAYOUT.encode())
     for f in (*COMMON_SOURCES, *MODEL_SOURCES[model_name]):
         h.update(f.encode())
         h.update((NATIVE_DIR / f).read_bytes())

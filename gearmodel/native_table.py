@@ -6,9 +6,9 @@ use, and the Python tools that need the FMU's own :class:`~gearmodel.mesh_table.
 (:func:`gearmodel.drivetrain.gear_info`, :mod:`gearmodel.sweep_fmu`), which rebuild the table
 from it and check its content hash. What the readers can form exactly is left out (the coast
 rows of symmetric teeth, the zero no-load errors of perfect flanks; flags say so), and the FMU
-carries no second copy of the table (the ``.npz`` of the pythonfmu backend): every importer
-unpacks the FMU at every instantiation, libcosim for each execution (docs/drivetrain.md,
-"Examples and benchmarks"). The rebuilt table is bit for bit the written one.
+carries no second copy of the table (the ``.npz`` of the pythonfmu backend): libcosim unpacks
+the FMU for each execution, fmpy's simulate_fmu for each run (docs/drivetrain.md, "Examples and
+benchmarks"). The rebuilt table is bit for bit the written one.
 
 Layout (little-endian; ``gear_table.h`` states the same):
 
@@ -62,6 +62,8 @@ COAST_ROWS = tuple(name + "_coast" for name in DRIVE_ROWS)
 NO_LOAD_ROWS = ("no_load_te", "no_load_te_coast")
 #: The drive rows that the coast rows of symmetric teeth mirror (with ste).
 MIRRORED = (*DRIVE_ROWS, "ste")
+#: The largest grid n_mu * n_phase the readers accept (gear_table.c's bound).
+MAX_GRID = 4_000_000
 #: The largest JSON header the readers accept [bytes] (the paper table's is about 1.6 kB).
 MAX_HEADER = 1 << 20
 _DIGEST = 32
@@ -79,9 +81,15 @@ def _layout(flags: int) -> tuple:
             "ste", *(("ste_coast",) if flags & HAS_COAST_ROWS else ()))
 
 
+def raw_scalars(table: MeshTable) -> bytes:
+    """The eight f64 gear scalars of the file (:data:`SCALARS`) of ``table``."""
+    values = {**{k: float(table.scalars[k]) for k in SCALARS if k != "n_computed"},
+              "n_computed": float(computed_phase_count(table))}
+    return struct.pack("<8d", *(values[k] for k in SCALARS))
+
+
 def native_table_bytes(table: MeshTable) -> bytes:
     """``table`` in the native format (module docstring)."""
-    sc = table.scalars
     mirror = coast_rows({name: getattr(table, name) for name in MIRRORED})
     flags = (0 if all(_same_bytes(getattr(table, name), np.zeros(table.k_mesh.shape)) for name in NO_LOAD_ROWS)
              else HAS_NO_LOAD_TE)
@@ -90,10 +98,9 @@ def native_table_bytes(table: MeshTable) -> bytes:
     header = table.header()
     header["content_hash"] = table.content_hash
     meta = json.dumps(header, sort_keys=True).encode()
-    values = {**{k: float(sc[k]) for k in SCALARS if k != "n_computed"},
-              "n_computed": float(computed_phase_count(table))}
-    body = [TABLE_MAGIC, struct.pack("<IIII", table.phase.size, table.mu.size, flags, len(meta)),
-            struct.pack("<8d", *(values[k] for k in SCALARS))]
+    if len(meta) > MAX_HEADER:
+        raise ValueError(f"the table's JSON header has {len(meta)} bytes; the format allows at most {MAX_HEADER}")
+    body = [TABLE_MAGIC, struct.pack("<IIII", table.phase.size, table.mu.size, flags, len(meta)), raw_scalars(table)]
     rows = ("phase", "mu", *_layout(flags), "contact_length")
     body += [np.ascontiguousarray(getattr(table, name), dtype="<f8").tobytes() for name in rows]
     body.append(meta)
@@ -109,8 +116,8 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
     if len(raw) < SCALARS_OFFSET + _DIGEST or raw[:8] != TABLE_MAGIC:
         raise ValueError(f"mesh table {source!r} is not a gearmodel native mesh table (format {TABLE_MAGIC.decode()})")
     n_phase, n_mu, flags, header_len = struct.unpack_from("<IIII", raw, 8)
-    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024) or flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS) \
-            or header_len > MAX_HEADER:
+    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024 and n_phase * n_mu <= MAX_GRID) \
+            or flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS) or header_len > MAX_HEADER:
         raise ValueError(f"mesh table {source!r}: n_phase={n_phase}, n_mu={n_mu}, flags={flags}, "
                          f"header_len={header_len} are outside the format's ranges")
     rows = _layout(flags)
@@ -141,7 +148,14 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
         raise ValueError(f"mesh table {source!r} has a corrupt header: {exc}") from None
     if not isinstance(header, dict):
         raise ValueError(f"mesh table {source!r} has a corrupt header: not a JSON object")
-    return table_from_parts(header, data, source, expected_hash)
+    table = table_from_parts(header, data, source, expected_hash)
+    # the C reader's gear scalars are those of the table (the content hash covers the header's)
+    stored = struct.unpack_from("<8d", raw, SCALARS_OFFSET)
+    expected = struct.unpack("<8d", raw_scalars(table))
+    if stored != expected:
+        bad = [k for k, a, b in zip(SCALARS, stored, expected) if a != b]
+        raise ValueError(f"mesh table {source!r}: the binary gear scalars {bad} differ from the table's")
+    return table
 
 
 def fmu_table(info: dict, read_resource, what: str) -> MeshTable:
@@ -158,8 +172,11 @@ def fmu_table(info: dict, read_resource, what: str) -> MeshTable:
     expected = info.get("table_hash")
     if not isinstance(expected, str):
         raise ValueError(f"{what}: table_hash={expected!r} in its build information is not a content hash")
-    raw = read_resource(table_file)
     source = f"{what}: resources/{table_file}"
+    try:
+        raw = read_resource(table_file)
+    except (OSError, KeyError) as exc:   # a missing member (zipfile: KeyError) or file
+        raise ValueError(f"mesh table {source!r} cannot be read: {exc}") from None
     if raw[:7] == TABLE_MAGIC[:7]:
         return table_from_native_bytes(raw, source, expected_hash=expected)
     return table_from_bytes(raw, source=source, expected_hash=expected)

@@ -380,7 +380,7 @@ def real_samples_reader(observer, direct: bool = True):
     function signature per call and converts the samples to lists: about 0.15 ms per column
     of a 400-step run, 4 ms for a drivetrain's 26 outputs, a tenth of its 0.4 s run-up. Where
     the pointer is not found (another libcosimpy), or ``direct`` is False, libcosimpy's method
-    (the same samples; tests/test_drivetrain.py compares both)."""
+    (the same samples; tests/test_drivetrain.py compares both). ``read.direct`` says which."""
     import ctypes
 
     pointer = getattr(observer, "_CosimObserver__ptr", None) if direct else None
@@ -395,16 +395,18 @@ def real_samples_reader(observer, direct: bool = True):
         def read(idx, ref, n):
             _, steps, values = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n)
             return np.asarray(steps, dtype=np.int64), np.asarray(values, dtype=float)
+        read.direct = False
         return read
     function.restype = ctypes.c_int64
     function.argtypes = [ctypes.c_void_p, ctypes.c_int, ctypes.c_uint32, ctypes.c_int64, ctypes.c_size_t,
                          ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
     address = ctypes.cast(pointer, ctypes.c_void_p)
 
-    def read(idx, ref, n):
+    def read(idx, ref, n, _observer=observer):   # holds the observer: its pointer lives while it does
         values, steps, times = np.empty(n), np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         got = function(address, idx, ref, 1, n, values.ctypes.data, steps.ctypes.data, times.ctypes.data)
         if not 0 <= got <= n:
             raise RuntimeError(f"libcosim could not return the samples of slave {idx} variable {ref} (status {got})")
         return steps[:got], values[:got]
+    read.direct = True
     return read

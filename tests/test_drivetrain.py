@@ -496,8 +496,8 @@ def test_libcosim_samples_read_directly_equal_libcosimpys(in_gear, monkeypatch):
     from libcosimpy.CosimObserver import CosimObserver
 
     observer = CosimObserver.create_time_series(buffer_size=8)
-    assert getattr(observer, "_CosimObserver__ptr", None) is not None
     direct = ssp.real_samples_reader
+    assert direct(observer).direct and not direct(observer, direct=False).direct
     monkeypatch.setattr(ssp, "real_samples_reader", lambda obs: direct(obs, direct=False))
     by_libcosimpy = dt.simulate_libcosim(in_gear["assembly"], T_RUN, H_IN_GEAR)
     for n in in_gear["libcosim"].dtype.names:

@@ -303,6 +303,32 @@ def test_plain_c_host_on_a_small_thread_stack(host, extracted):
     assert (_host_outputs(exe, fmu_dir, "--stack-kib", str(SMALL_STACK_KIB)) == _host_outputs(exe, fmu_dir))
 
 
+def _table_reader(cc, data: bytes, tmp_path: Path, env: dict):
+    """gear_table.c (fmu_src/native, what the FMU's source is made of) on the table file
+    ``data``: the driver tests/native/table_reader.c built for that file's SHA-256 (the FMU's
+    reader accepts only the table it was built with) under the sanitizers, and run."""
+    import hashlib
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    (tmp_path / "mesh_table.bin").write_bytes(data)
+    exe = tmp_path / "table_reader"
+    build = _run([*cc, *STRICT, *SANITIZE, f'-DTABLE_SHA256="{hashlib.sha256(data[:-32]).hexdigest()}"',
+                  "-I", NATIVE_SRC, TABLE_READER_C, NATIVE_SRC / "gear_table.c", NATIVE_SRC / "sha256.c", "-lm",
+                  "-o", exe], timeout=120)
+    assert build.returncode == 0 and not WARNING.search(build.stderr), _show(build)
+    run = _run([exe, tmp_path], timeout=60, env=env)
+    assert "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, _show(run)
+    return run
+
+
+def _resealed(data: bytes, at: int, fmt: str, value) -> bytes:
+    import hashlib
+    import struct
+
+    out = bytearray(data)
+    struct.pack_into(fmt, out, at, value)
+    out[-32:] = hashlib.sha256(bytes(out[:-32])).digest()
+    return bytes(out)
 
 
 @pytest.mark.parametrize("scalar, value", [(None, None), ("z1", math.inf), ("base_radius1", math.inf),
@@ -310,28 +336,59 @@ def test_plain_c_host_on_a_small_thread_stack(host, extracted):
                                            ("torque_nominal", -math.inf)])
 def test_table_reader_refuses_forged_gear_scalars(scalar, value, cc, extracted, sanitizer_env, tmp_path):
     """gear_table.c on a resealed copy of the shipped mesh_table.bin with one header scalar
-    forged (driver tests/native/table_reader.c built for that table's SHA-256, under the
-    sanitizers): refused, naming the gear scalars; the unchanged table (None) is accepted.
-    Before the fix an infinite z1 or radius, or a NaN path length, passed the range checks."""
+    forged (under the sanitizers): refused, naming the gear scalars; the unchanged table (None)
+    is accepted. Before the fix an infinite z1 or radius, or a NaN path length, passed the
+    range checks."""
+    data = (extracted["HelicalGearPair"] / "resources" / "mesh_table.bin").read_bytes()
+    if scalar is not None:
+        data = _resealed(data, native_table.SCALARS_OFFSET + 8 * native_table.SCALARS.index(scalar), "<d", value)
+    run = _table_reader(cc, data, tmp_path, sanitizer_env)
+    if scalar is None:
+        assert run.returncode == 0 and run.stdout.startswith("accepted"), _show(run)
+    else:
+        assert run.returncode == 3 and "gear scalars" in run.stdout, _show(run)
+
+
+def test_table_reader_takes_every_layout_as_the_python_readers_do(cc, sanitizer_env, tmp_path):
+    """The C reader on tables of all four layouts (flags 0..3: the coast rows stored or the
+    mirror, the no-load errors stored or zero) holds in memory exactly the rows the table has
+    (the SHA-256 of its ten rows and grids equals that of the table's own arrays: bit for bit),
+    and refuses forged headers (an unknown flag, an oversized JSON header, a flag claiming rows
+    the file lacks) naming why, under the sanitizers."""
+    import dataclasses
     import hashlib
     import struct
 
-    data = bytearray((extracted["HelicalGearPair"] / "resources" / "mesh_table.bin").read_bytes())
-    if scalar is not None:
-        struct.pack_into("<d", data, native_table.SCALARS_OFFSET + 8 * native_table.SCALARS.index(scalar), value)
-        data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
-    (tmp_path / "mesh_table.bin").write_bytes(bytes(data))
-    src = NATIVE_SRC   # the reader's unit as the FMU's source was made from it
-    exe = tmp_path / "table_reader"
-    build = _run([*cc, *STRICT, *SANITIZE, f'-DTABLE_SHA256="{hashlib.sha256(bytes(data[:-32])).hexdigest()}"',
-                  "-I", src, TABLE_READER_C, src / "gear_table.c", src / "sha256.c", "-lm", "-o", exe], timeout=120)
-    assert build.returncode == 0 and not WARNING.search(build.stderr), _show(build)
-    run = _run([exe, tmp_path], timeout=60, env=sanitizer_env)
-    if scalar is None:
-        assert run.returncode == 0 and run.stdout.strip() == "accepted", _show(run)
-    else:
-        assert run.returncode == 3 and "gear scalars" in run.stdout, _show(run)
-    assert "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, _show(run)
+    import numpy as np
+
+    from gearmodel.load_sharing import MeshOptions
+    from gearmodel.mesh_table import mesh_stiffness_table
+
+    base = mesh_stiffness_table(options=MeshOptions(n_phase=32, n_slices=16, mu_grid=(0.0, 0.1)))
+    ripple = 1e-6 * np.cos(2 * np.pi * base.phase) * np.ones((base.mu.size, 1))
+    coast = {"k_mesh_coast": 1.02 * base.k_mesh_coast, "ste_coast": np.array(base.ste_coast),
+             "fric_n_coast": 0.9 * base.fric_n_coast, "fric_l1_coast": np.array(base.fric_l1_coast),
+             "fric_l2_coast": np.array(base.fric_l2_coast)}
+    tables = {0: base, native_table.HAS_NO_LOAD_TE: dataclasses.replace(base, no_load_te=ripple),
+              native_table.HAS_COAST_ROWS: dataclasses.replace(base, **coast),
+              3: dataclasses.replace(base, no_load_te=ripple, no_load_te_coast=-ripple, **coast)}
+    order = ("phase", "mu", "k_mesh", "fric_n", "fric_l1", "fric_l2", "k_mesh_coast", "fric_n_coast",
+             "fric_l1_coast", "fric_l2_coast", "no_load_te", "no_load_te_coast")
+    for flags, table in tables.items():
+        data = native_table.native_table_bytes(table)
+        assert struct.unpack_from("<I", data, 16)[0] == flags
+        run = _table_reader(cc, data, tmp_path / f"flags{flags}", sanitizer_env)
+        expected = hashlib.sha256(b"".join(np.ascontiguousarray(getattr(table, n), dtype="<f8").tobytes()
+                                           for n in order)).hexdigest()
+        assert run.returncode == 0 and run.stdout.split() == ["accepted", expected], (flags, _show(run))
+    data = native_table.native_table_bytes(base)
+    for name, forged, message in (
+            ("unknown flag", _resealed(data, 16, "<I", 4), "has flags 4"),
+            ("oversized header", _resealed(data, 20, "<I", (1 << 20) + 1), "a header of 1048577 bytes"),
+            ("claims no-load rows", _resealed(data, 16, "<I", native_table.HAS_NO_LOAD_TE), "expected"),
+            ("claims coast rows", _resealed(data, 16, "<I", native_table.HAS_COAST_ROWS), "expected")):
+        run = _table_reader(cc, forged, tmp_path / name.replace(" ", "_"), sanitizer_env)
+        assert run.returncode == 3 and message in run.stdout, (name, _show(run))
 
 
 def test_sha256_both_paths_equal_hashlib(cc, work, sanitizer_env):

@@ -104,6 +104,7 @@ def test_damaged_or_foreign_files_are_refused(table):
         (_resealed(raw, 8, "<I", 1), "outside the format's ranges"),           # one phase
         (_resealed(raw, 16, "<I", 1), "expected"),                   # claims e_0 rows it lacks
         (_resealed(raw, 16, "<I", 2), "expected"),                   # claims coast rows it lacks
+        (_resealed(raw, nt.SCALARS_OFFSET, "<d", 32.0), r"binary gear scalars \['z1'\]"),   # not the header's z1
     ]
     for data, message in cases:
         with pytest.raises(ValueError, match=message):
@@ -131,3 +132,8 @@ def test_native_fmu_carries_one_table_that_both_readers_take(native_fmu):
                          ({**info, "table_hash": None}, "not a content hash")):
         with pytest.raises(ValueError, match=message):
             nt.fmu_table(bad, lambda name: raw, "HelicalGearPair.fmu")
+
+    def missing(name):
+        raise KeyError(f"There is no item named 'resources/{name}' in the archive")
+    with pytest.raises(ValueError, match="mesh_table.bin' cannot be read"):
+        nt.fmu_table(info, missing, "HelicalGearPair.fmu")

@@ -41,7 +41,7 @@ static void compress(uint32_t h[8], const unsigned char block[64]) {
 #if defined(__x86_64__) && defined(__GNUC__)
 /* The same compression with the x86 SHA extensions (SHA-NI: sha256rnds2 does two rounds,
  * sha256msg1/msg2 the message schedule; Intel, "Intel SHA Extensions", 2013), about 6x the
- * portable code: the FMU hashes its 1.6 MB mesh table at every fmi2Instantiate. The state
+ * portable code: the gear FMU hashes its mesh table (0.85 MB for the paper set) at every fmi2Instantiate. The state
  * is held as the instructions want it, (a, b, e, f) and (c, d, g, h). Used only where CPUID
  * reports SHA, SSSE3 and SSE4.1 (has_sha_extensions), and only for inputs of at least
  * SHA_NI_MIN_BLOCKS blocks: CPUID traps to the hypervisor in a virtual machine (about 5 us a

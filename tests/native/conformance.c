@@ -1471,7 +1471,9 @@ static void resources(const char *fmu_dir) {
     snprintf(path, sizeof path, "%s/mesh_table.bin", dir);
     uri = file_uri(dir);
     {
-        const size_t at[] = {0, 8, 12, 16 + 8 * 3, n / 2, n - SHA256_DIGEST - 1, n - SHA256_DIGEST, n - 1};
+        /* the magic, the counts, the flags, the header length, a gear scalar (gear_table.h), the
+         * middle, the last table byte, the seal */
+        const size_t at[] = {0, 8, 12, 16, 20, 24 + 8 * 3, n / 2, n - SHA256_DIGEST - 1, n - SHA256_DIGEST, n - 1};
         for (k = 0; k < sizeof at / sizeof at[0]; k++) {
             memcpy(m, table, n);
             m[at[k]] ^= 0x04;
