@@ -228,9 +228,9 @@ def _run_ssp_execution(execution, n: int, h_ns: int, record) -> np.ndarray:
 def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=None,
                       timings: dict | None = None, one_core: bool = True) -> np.ndarray:
     """Run ``assembly`` with libcosim's fixed-step algorithm (libcosimpy), the fast master:
-    the instances and connections are added to a ``CosimExecution`` directly (no SSP
-    archive), the start values set as initial values, and the whole run is one
-    ``simulate_until`` call, the outputs recorded by libcosim's time-series observer.
+    the execution of :func:`libcosim_execution` (its instances, start values and connections,
+    libcosim's fixed step without worker threads), the whole run one ``simulate_until`` call,
+    the outputs recorded by libcosim's time-series observer.
 
     The coupling is libcosim's: Jacobi, with values propagated already in initialization
     mode, which for the drivetrain assemblies started from rest is this module's
@@ -243,49 +243,119 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     the execution on the calling thread's core (:func:`libcosim_on_one_core`; pass False for
     runs in parallel).
     """
+    n, h_ns = libcosim_steps(stop_time, step)
+    with libcosim_on_one_core(one_core):
+        execution, index, variables = libcosim_execution(
+            [(inst.name, inst.fmu, inst.start) for inst in assembly.instances], assembly.connections, h_ns,
+            n * h_ns * 1e-9, assembly.name)
+        outputs = {f"{name}.{v.name}": (index[name], v.valueReference) for name, vs in variables.items()
+                   for v in vs.values() if v.type == "Real" and v.causality == "output"}
+        columns = list(record) if record is not None else list(outputs)
+        for c in columns:
+            if c not in outputs:
+                raise ValueError(f"record {c!r} is not an output of the assembly")
+        return libcosim_run(execution, n, h_ns, {c: outputs[c] for c in columns}, timings)
+
+
+#: The OSP annotation namespace of libcosim's SSP loader (its fixed-step algorithm settings).
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+
+
+def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str = "assembly") -> bytes:
+    """The ``SystemStructure.ssd`` from which :func:`libcosim_execution` builds its execution:
+    the instances ``(name, FMU path, start values)`` with their FMUs by absolute ``file:`` URI,
+    the connectors of the ``connections`` (``("a.output", "b.input")``), every start value as an
+    inline parameter set (``repr``: exact), and, in the default experiment, libcosim's OSP
+    annotation ``osp:FixedStepAlgorithm`` with the base step (h_ns plus half a nanosecond, so
+    that libcosim's conversion of the seconds to whole nanoseconds gives h_ns) and
+    ``numWorkerThreads="0"``: the slaves are stepped on the calling thread, one after the
+    other, with no hand-off to worker threads (libcosim ``utility::thread_pool`` runs a task at
+    once when it has no threads); the coupling is the same Jacobi step."""
+    root = Element(_q("ssd", "SystemStructureDescription"),
+                   {"xmlns:ssd": NS["ssd"], "xmlns:ssc": NS["ssc"], "xmlns:ssv": NS["ssv"], "xmlns:osp": OSP_NS,
+                    "version": "1.0", "name": name})
+    system = SubElement(root, _q("ssd", "System"), name=name)
+    elements = SubElement(system, _q("ssd", "Elements"))
+    ends = {}
+    for src, dst in connections:
+        ends.setdefault(src.partition(".")[0], []).append((src.partition(".")[2], "output"))
+        ends.setdefault(dst.partition(".")[0], []).append((dst.partition(".")[2], "input"))
+    for inst_name, fmu, start in instances:
+        comp = SubElement(elements, _q("ssd", "Component"), name=inst_name,
+                          type="application/x-fmu-sharedlibrary", source=Path(fmu).resolve().as_uri())
+        connectors = SubElement(comp, _q("ssd", "Connectors"))
+        for var, kind in ends.get(inst_name, []):
+            SubElement(SubElement(connectors, _q("ssd", "Connector"), name=var, kind=kind), _q("ssc", "Real"))
+        if start:
+            pset = SubElement(SubElement(SubElement(SubElement(comp, _q("ssd", "ParameterBindings")),
+                                                    _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues")),
+                              _q("ssv", "ParameterSet"), version="1.0", name=f"{inst_name}_start")
+            params = SubElement(pset, _q("ssv", "Parameters"))
+            for key, value in start.items():
+                SubElement(SubElement(params, _q("ssv", "Parameter"), name=key), _q("ssv", "Real"),
+                           value=repr(float(value)))
+    links = SubElement(system, _q("ssd", "Connections"))
+    for src, dst in connections:
+        (a, _, x), (b, _, y) = src.partition("."), dst.partition(".")
+        SubElement(links, _q("ssd", "Connection"), startElement=a, startConnector=x, endElement=b, endConnector=y)
+    experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
+    annotation = SubElement(SubElement(experiment, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                            type="com.opensimulationplatform")
+    SubElement(SubElement(annotation, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
+               baseStepSize=repr((h_ns + 0.5) * 1e-9), numWorkerThreads="0")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
+
+
+def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name: str = "assembly",
+                       descriptions: dict | None = None):
+    """A libcosimpy ``CosimExecution`` of the FMU instances ``(name, FMU path, start values)``
+    coupled by ``connections`` (``("a.output", "b.input")``), with libcosim's fixed step of
+    ``h_ns`` ns and no worker threads (:func:`libcosim_ssd`), loaded by libcosim's SSP loader
+    from a private temporary directory (removed once loaded); returns ``(execution, {instance:
+    slave index}, {instance: {variable name: fmpy ScalarVariable}})``. ``descriptions``: the FMUs'
+    fmpy model descriptions by instance where the caller has them (else read once per process,
+    :func:`gearmodel.cosim.unzipped`).
+
+    Checked before libcosim loads anything, each with a ``ValueError`` naming it: every start
+    value is a Real parameter or input of its FMU, every connection goes from a Real output to a
+    Real input. Why no worker threads: libcosim's pool hands every slave's step to a worker
+    thread that waits by spinning, which for FMUs whose step takes microseconds costs more than
+    the steps (the three-FMU drivetrain: 25-31 us per step on one core, 55-80 us across cores,
+    ≈ 13 us without workers; docs/drivetrain.md)."""
+    import tempfile
+
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    log_output_level(CosimLogLevel.ERROR)
-    n, h_ns = libcosim_steps(stop_time, step)
-    with libcosim_on_one_core(one_core):
-        return _run_assembly(CosimExecution.from_step_size(h_ns), assembly, n, h_ns, record, timings)
+    from gearmodel.cosim import unzipped
 
-
-def _run_assembly(execution, assembly: Assembly, n: int, h_ns: int, record, timings) -> np.ndarray:
-    from libcosimpy.CosimEnums import CosimVariableCausality, CosimVariableType
-    from libcosimpy.CosimSlave import CosimLocalSlave
-
-    index, refs = {}, {}
-    for inst in assembly.instances:
-        idx = execution.add_local_slave(CosimLocalSlave(fmu_path=str(Path(inst.fmu).resolve()),
-                                                        instance_name=inst.name))
-        if idx < 0:
-            raise RuntimeError(f"libcosim could not load {inst.fmu} for instance {inst.name}")
-        index[inst.name] = idx
-        variables = {v.name.decode(): v for v in execution.slave_variables(idx)}
-        refs.update({f"{inst.name}.{name}": (idx, v.reference, v.causality) for name, v in variables.items()
-                     if v.type == CosimVariableType.REAL.value})
-        for key, value in inst.start.items():
-            c = refs.get(f"{inst.name}.{key}")
-            if c is None or c[2] not in (CosimVariableCausality.PARAMETER.value, CosimVariableCausality.INPUT.value):
-                raise ValueError(f"start value {inst.name}.{key}: {Path(inst.fmu).name} has no "
-                                 "parameter or input of that name")
-            if not execution.real_initial_value(idx, c[1], value):
-                raise RuntimeError(f"libcosim refused the initial value {inst.name}.{key}={value!r}")
-    for src, dst in assembly.connections:
-        a, b = refs.get(src), refs.get(dst)
-        if a is None or b is None or a[2] != CosimVariableCausality.OUTPUT.value \
-                or b[2] != CosimVariableCausality.INPUT.value:
+    variables = {}
+    for inst_name, fmu, start in instances:
+        md = (descriptions or {}).get(inst_name) or unzipped(fmu)[0]
+        variables[inst_name] = {v.name: v for v in md.modelVariables}
+        for key in start:
+            v = variables[inst_name].get(key)
+            if v is None or v.type != "Real" or v.causality not in ("parameter", "input"):
+                raise ValueError(f"start value {inst_name}.{key}: {Path(fmu).name} has no parameter or input "
+                                 "of that name")
+    for src, dst in connections:
+        (a, _, x), (b, _, y) = src.partition("."), dst.partition(".")
+        out, into = variables.get(a, {}).get(x), variables.get(b, {}).get(y)
+        if out is None or into is None or (out.type, out.causality) != ("Real", "output") \
+                or (into.type, into.causality) != ("Real", "input"):
             raise ValueError(f"connection {src} -> {dst} is not from an output to an input")
-        if execution.connect_real_variables(a[0], a[1], b[0], b[1]) < 0:
-            raise RuntimeError(f"libcosim could not connect {src} -> {dst}")
-    outputs = [c for c, r in refs.items() if r[2] == CosimVariableCausality.OUTPUT.value]
-    columns = list(record) if record is not None else outputs
-    for c in columns:
-        if c not in outputs:
-            raise ValueError(f"record {c!r} is not an output of the assembly")
-    return libcosim_run(execution, n, h_ns, {c: refs[c][:2] for c in columns}, timings)
+    log_output_level(CosimLogLevel.ERROR)
+    with tempfile.TemporaryDirectory(prefix="gm_libcosim_") as folder:   # mode 0700, this process's
+        ssd = Path(folder) / "SystemStructure.ssd"
+        ssd.write_bytes(libcosim_ssd(instances, connections, h_ns, stop_time, name))
+        try:
+            execution = CosimExecution.from_ssp_file(folder)
+        except AssertionError as exc:
+            raise RuntimeError(f"libcosim could not load the assembly {name!r}: {exc}") from None
+    index = {info.name.decode(): info.index for info in execution.slave_infos()}
+    if sorted(index) != sorted(inst_name for inst_name, _, _ in instances):
+        raise RuntimeError(f"libcosim loaded the instances {sorted(index)}, not those of the assembly {name!r}")
+    return execution, index, variables
 
 
 def libcosim_steps(stop_time: float, step: float) -> tuple:
@@ -362,16 +432,18 @@ def libcosim_run(execution, n: int, h_ns: int, columns: dict, timings: dict | No
     rows[:, 0] = np.arange(1, n + 1) * h_ns * 1e-9
     read = real_samples_reader(observer)
     for j, (name, (idx, ref)) in enumerate(columns.items()):
-        steps, values = read(idx, ref, n)
-        if len(values) != n or list(steps[:1]) != [1] or steps[-1] != n:
-            raise RuntimeError(f"libcosim recorded {len(values)} of {n} samples of {name}")
+        steps, times, values = read(idx, ref, n)
+        if len(values) != n or list(steps[:1]) != [1] or steps[-1] != n or times[0] != h_ns or times[-1] != n * h_ns:
+            raise RuntimeError(f"libcosim recorded {len(values)} of {n} samples of {name} "
+                               f"(or not on the grid of {h_ns} ns)")
         rows[:, j + 1] = values
     return structured_result(["time"] + list(columns), rows)
 
 
 def real_samples_reader(observer, direct: bool = True):
-    """``read(slave index, value reference, n) -> (steps, values)``: the first ``n`` samples (from
-    step 1) of a Real variable of libcosimpy's time-series ``observer``, as numpy arrays.
+    """``read(slave index, value reference, n) -> (steps, times [ns], values)``: the first ``n``
+    samples (from step 1) of a Real variable of libcosimpy's time-series ``observer``, as numpy
+    arrays.
 
     Direct (the default where libcosimpy's observer holds its libcosimc pointer as in
     libcosimpy 0.0.x): one call of libcosimc's ``cosim_observer_slave_get_real_samples`` per
@@ -393,8 +465,8 @@ def real_samples_reader(observer, direct: bool = True):
             function = None
     if function is None:
         def read(idx, ref, n):
-            _, steps, values = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n)
-            return np.asarray(steps, dtype=np.int64), np.asarray(values, dtype=float)
+            times, steps, values = observer.time_series_real_samples(idx, ref, from_step=1, sample_count=n)
+            return np.asarray(steps, dtype=np.int64), np.asarray(times, dtype=np.int64), np.asarray(values, dtype=float)
         read.direct = False
         return read
     function.restype = ctypes.c_int64
@@ -407,6 +479,6 @@ def real_samples_reader(observer, direct: bool = True):
         got = function(address, idx, ref, 1, n, values.ctypes.data, steps.ctypes.data, times.ctypes.data)
         if not 0 <= got <= n:
             raise RuntimeError(f"libcosim could not return the samples of slave {idx} variable {ref} (status {got})")
-        return steps[:got], values[:got]
+        return steps[:got], times[:got], values[:got]
     read.direct = True
     return read

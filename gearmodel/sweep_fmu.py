@@ -276,12 +276,10 @@ def run_point_libcosim(fmu, point: OperatingPoint, options: SteadyStateOptions =
 
 def _run_point_libcosim(fmu, point, options, index, interrupted) -> dict:
     from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimSlave import CosimLocalSlave
 
     from gearmodel import dynamics
+    from gearmodel.ssp import libcosim_execution
 
     gear = open_gear_fmu(fmu)
     pm = gear.model({"mu": point.mu, "omega1_start": point.speed})
@@ -293,14 +291,10 @@ def _run_point_libcosim(fmu, point, options, index, interrupted) -> dict:
     f_static = static_mesh_force(pm, point.torque)
     start = {"mu": point.mu, "omega1_start": point.speed, "max_internal_step": float(pm.h_max),
              "T1": point.torque, "T2": dynamics.mean_load_torque(pm, point.torque)}
-    log_output_level(CosimLogLevel.ERROR)
-    execution = CosimExecution.from_step_size(h_ns)
-    idx = execution.add_local_slave(CosimLocalSlave(fmu_path=gear.archive, instance_name=f"point{index}"))
-    if idx < 0:
-        raise RuntimeError(f"libcosim could not load {gear.archive}")
-    for key, value in start.items():
-        if not execution.real_initial_value(idx, gear.vr[key], value):
-            raise RuntimeError(f"libcosim refused the initial value {key}={value!r}")
+    name = f"point{index}"
+    execution, slaves, _ = libcosim_execution([(name, gear.archive, start)], [], h_ns, n_cap * h, name,
+                                              descriptions={name: gear.md})
+    idx = slaves[name]
     observer = CosimObserver.create_time_series(buffer_size=n_win + 1)   # the last window and one sample
     execution.add_observer(observer)
     refs = [gear.vr[k] for k in RECORD]
