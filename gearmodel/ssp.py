@@ -31,18 +31,21 @@ Two independent importers run the archive:
   its first step then differs from this package's master only by the gear's initial
   theta2 seen by the output shaft.
 
-:func:`simulate_libcosim` runs an :class:`gearmodel.cosim.Assembly` with libcosim directly
-(no archive): the same execution as libcosim's SSP loader builds, so bit for bit the
-results of :func:`run_libcosim` on the assembly's archive. Both record with libcosim's
+:func:`simulate_libcosim` runs an :class:`gearmodel.cosim.Assembly` with libcosim as the fast
+master: :func:`libcosim_execution` writes a minimal ``SystemStructure.ssd`` of it (the FMUs by
+``file:`` URI, no archive) into a private temporary directory, with libcosim's OSP annotation
+``osp:FixedStepAlgorithm numWorkerThreads="0"``, and loads it with libcosim's SSP loader. The
+slaves then step on the calling thread: libcosim's worker pool hands each slave's step to a
+thread that waits by spinning (``utility::thread_pool``), which for FMUs whose step takes
+microseconds costs more than the steps (the three-FMU drivetrain: 55-80 us per communication
+step across cores, 25-31 us with the workers on one core, 13-15 us without workers). The
+coupling is the same Jacobi step, so the results are bit for bit those of :func:`run_libcosim`
+on the assembly's archive (which runs libcosim's default pool). Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
 
 Every libcosim execution here is built and run inside :func:`libcosim_on_one_core` (unless
-``one_core=False``):
-libcosim's fixed-step algorithm steps the slaves on a pool of worker threads, and for
-FMUs whose step takes microseconds the hand-off between cores costs more than the work
-(measured on this project's 2-core machine, the three-FMU drivetrain: 55-80 us per
-communication step with the threads free, 25 us with them on one core; the results are the
-same bits, the order of the FMI calls within a step being libcosim's either way).
+``one_core=False``), which matters where libcosim has worker threads (:func:`run_libcosim`):
+it confines them to the calling thread's core, where their spinning hand-off costs least.
 """
 from __future__ import annotations
 

@@ -264,17 +264,9 @@ def run_point_libcosim(fmu, point: OperatingPoint, options: SteadyStateOptions =
                        index: int = 0, interrupted=None) -> dict:
     """:func:`gearmodel.sweep_point.run_point` with libcosim as the master (module docstring):
     one CSV row; ``step_s`` and ``simulated_time_s`` are libcosim's (whole nanoseconds).
-    ``interrupted`` is checked after the settling and after every window. The execution runs on
-    the core the point starts on (``gearmodel.ssp.libcosim_on_one_core``): two points running in
-    parallel may then share a core for their duration, which still beats libcosim's cross-core
-    hand-off (one point at 500 rad/s: 0.11 s confined, 0.15-0.55 s free, benchmarks/bench_sweep.py)."""
-    from gearmodel.ssp import libcosim_on_one_core
-
-    with libcosim_on_one_core():
-        return _run_point_libcosim(fmu, point, options, index, interrupted)
-
-
-def _run_point_libcosim(fmu, point, options, index, interrupted) -> dict:
+    ``interrupted`` is checked after the settling and after every window. The execution has no
+    worker threads (:func:`gearmodel.ssp.libcosim_execution`): the point steps on the calling
+    thread, so points in parallel need no pinning."""
     from libcosimpy.CosimEnums import CosimVariableType
     from libcosimpy.CosimObserver import CosimObserver
 
