@@ -10,7 +10,10 @@ and reports the median wall time and real-time factor (simulated / wall time) of
                       (the loop is timed; instantiation and initialization are not);
 * ``simulate_fmu``    fmpy.simulate_fmu (extraction, instantiation and recording included);
 * ``libcosim``        libcosimpy's execution stepping the FMU (step in integer nanoseconds;
-                      the stepping is timed, not the execution's set-up);
+                      the stepping is timed, not the execution's set-up), libcosim's default
+                      worker pool;
+* ``libcosim, 0 workers``  the same without worker threads, as gearmodel runs libcosim
+                      (``gearmodel.ssp.libcosim_execution``);
 * ``C host``          tests/native/host.c: dlopen of the native binary from a plain C program
                       (native backend only; no Python in the process; its stepping loop as it
                       times it; only for the default 1 s at 1 ms).
@@ -72,6 +75,19 @@ def libcosim_run(path, n, h):
     return time.perf_counter() - t0
 
 
+def libcosim_no_workers_run(path, n, h):
+    """libcosim as this project runs it (gearmodel.ssp.libcosim_execution: its fixed step without
+    worker threads), stepping timed."""
+    from gearmodel.ssp import libcosim_execution
+
+    h_ns = int(round(h * 1e9))
+    ex, _, _ = libcosim_execution([("gears", str(path), {})], [], h_ns, n * h)
+    t0 = time.perf_counter()
+    if not ex.step(n):
+        raise RuntimeError("libcosim run failed")
+    return time.perf_counter() - t0
+
+
 def c_host(exe, unzip):
     """tests/native/host.c (1 s at 1 ms): the wall time of its stepping loop, as it reports it."""
     out = subprocess.run([str(exe), str(unzip)], capture_output=True, text=True, check=True)
@@ -107,6 +123,7 @@ def main(argv=None) -> int:
             try:
                 import libcosimpy  # noqa: F401
                 cases[(b, "libcosim")] = lambda p=path: libcosim_run(p, n, args.step)
+                cases[(b, "libcosim, 0 workers")] = lambda p=path: libcosim_no_workers_run(p, n, args.step)
             except ImportError:
                 pass
         host_src, cc = REPO / "tests" / "native" / "host.c", find_compiler()
@@ -123,10 +140,11 @@ def main(argv=None) -> int:
     med = {k: statistics.median(v) for k, v in times.items()}
     print(f"HelicalGearPair FMU, paper case: {args.stop_time:g} s at a communication step of {args.step:g} s, "
           f"median of {args.rounds} interleaved rounds")
-    print(f"{'backend':<10} {'host':<16} {'wall [s]':>10} {'real-time factor':>17}")
+    print(f"{'backend':<10} {'host':<20} {'wall [s]':>10} {'real-time factor':>17}")
     for (b, host), t in med.items():
-        print(f"{b:<10} {host:<16} {t:>10.4f} {args.stop_time / t:>16.1f}x")
-    rtf = {f"rtf_{b}_{host.replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}": round(args.stop_time / t, 2)
+        print(f"{b:<10} {host:<20} {t:>10.4f} {args.stop_time / t:>16.1f}x")
+    rtf = {f"rtf_{b}_{host.replace(', 0 workers', '_no_workers').replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}":
+           round(args.stop_time / t, 2)
            for (b, host), t in med.items()}
     if ("native", "C host") in med and ("native", "FMU2Slave loop") in med:
         # what fmpy's Python and ctypes add to each step (the same FMU, the same calls, in C)
