@@ -60,6 +60,8 @@ import numpy as np
 
 from gearmodel.cosim import Assembly, structured_result
 
+#: The OSP annotation namespace of libcosim's SSP loader (its fixed-step algorithm settings).
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -87,6 +89,9 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
 
     Connectors: every connected input and every Real output of each component (fmpy records
     the output connectors; the assemblies couple Real variables only). Each FMU file is stored once under ``resources/``.
+    The default experiment carries libcosim's OSP annotation (its fixed step ``step`` without
+    worker threads, :func:`libcosim_ssd`), which libcosim uses when no step is given to it
+    (e.g. ``cosim run``); other importers ignore it.
     """
     path = Path(path)
     if path.suffix != ".ssp":
@@ -104,7 +109,7 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
     connected_inputs = {dst for _, dst in assembly.connections}
 
     root = Element(_q("ssd", "SystemStructureDescription"),
-                   {"xmlns:ssd": NS["ssd"], "xmlns:ssc": NS["ssc"], "xmlns:ssv": NS["ssv"],
+                   {"xmlns:ssd": NS["ssd"], "xmlns:ssc": NS["ssc"], "xmlns:ssv": NS["ssv"], "xmlns:osp": OSP_NS,
                     "version": "1.0", "name": assembly.name})
     system = SubElement(root, _q("ssd", "System"), name=assembly.name,
                         description=description or f"{assembly.name} (gearmodel)")
@@ -142,7 +147,9 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
     for name, base in sorted(used_units.items()):
         u = SubElement(units_el, _q("ssc", "Unit"), name=name)
         SubElement(u, _q("ssc", "BaseUnit"), {k: str(v) for k, v in base.items()})
-    SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
+    experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
+    if round(step * 1e9) >= 1:   # libcosim's time unit is the nanosecond
+        _osp_fixed_step(experiment, int(round(step * 1e9)))
 
     xml = b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -260,18 +267,12 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
         return libcosim_run(execution, n, h_ns, {c: outputs[c] for c in columns}, timings)
 
 
-#: The OSP annotation namespace of libcosim's SSP loader (its fixed-step algorithm settings).
-OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
-
-
 def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str = "assembly") -> bytes:
     """The ``SystemStructure.ssd`` from which :func:`libcosim_execution` builds its execution:
     the instances ``(name, FMU path, start values)`` with their FMUs by absolute ``file:`` URI,
     the connectors of the ``connections`` (``("a.output", "b.input")``), every start value as an
     inline parameter set (``repr``: exact), and, in the default experiment, libcosim's OSP
-    annotation ``osp:FixedStepAlgorithm`` with the base step (h_ns plus half a nanosecond, so
-    that libcosim's conversion of the seconds to whole nanoseconds gives h_ns) and
-    ``numWorkerThreads="0"``: the slaves are stepped on the calling thread, one after the
+    annotation ``osp:FixedStepAlgorithm`` with the base step h_ns and ``numWorkerThreads="0"``: the slaves are stepped on the calling thread, one after the
     other, with no hand-off to worker threads (libcosim ``utility::thread_pool`` runs a task at
     once when it has no threads); the coupling is the same Jacobi step."""
     root = Element(_q("ssd", "SystemStructureDescription"),
@@ -302,11 +303,19 @@ def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str 
         (a, _, x), (b, _, y) = src.partition("."), dst.partition(".")
         SubElement(links, _q("ssd", "Connection"), startElement=a, startConnector=x, endElement=b, endConnector=y)
     experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
+    _osp_fixed_step(experiment, h_ns)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
+
+
+def _osp_fixed_step(experiment, h_ns: int) -> None:
+    """libcosim's OSP annotation of a default experiment: its fixed-step algorithm with the base
+    step of ``h_ns`` ns, written as seconds half a nanosecond above (libcosim's ``to_duration``
+    truncates the seconds to whole nanoseconds), and no worker threads (:func:`libcosim_ssd`);
+    other importers ignore it."""
     annotation = SubElement(SubElement(experiment, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
                             type="com.opensimulationplatform")
     SubElement(SubElement(annotation, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
                baseStepSize=repr((h_ns + 0.5) * 1e-9), numWorkerThreads="0")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
 def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name: str = "assembly",

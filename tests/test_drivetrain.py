@@ -514,6 +514,20 @@ def test_gear_carrying_its_shafts_runs_from_its_ssp_archive(in_gear, fmus):
     by_cosim = ssp.run_libcosim(archive, T_RUN, H_IN_GEAR)
     for n in in_gear["libcosim"].dtype.names:
         np.testing.assert_array_equal(by_cosim[n], in_gear["libcosim"][n], err_msg=n)
+    # the archive also carries libcosim's own algorithm (OSP annotation: the base step, read by
+    # libcosim to whole ns by truncation, and no worker threads); run by it: the same bits
+    import re
+    import zipfile
+
+    from libcosimpy.CosimExecution import CosimExecution
+
+    ssd = zipfile.ZipFile(archive).read("SystemStructure.ssd").decode()
+    step = re.search(r'<osp:FixedStepAlgorithm baseStepSize="([^"]+)" numWorkerThreads="0"', ssd)
+    assert step and int(float(step.group(1)) * 1e9) == round(H_IN_GEAR * 1e9)
+    n, h_ns = ssp.libcosim_steps(T_RUN, H_IN_GEAR)
+    own = ssp._run_ssp_execution(CosimExecution.from_ssp_file(str(archive)), n, h_ns, None)
+    for n in in_gear["libcosim"].dtype.names:
+        np.testing.assert_array_equal(own[n], in_gear["libcosim"][n], err_msg=n)
     by_fmpy = ssp.run_fmpy(archive, T_RUN, H_IN_GEAR)
     zero = dt.simulate(asm, T_RUN, H_IN_GEAR, initial_inputs="zero")
     for n in _common(zero, by_fmpy):
