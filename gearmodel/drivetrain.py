@@ -104,9 +104,30 @@ MAX_STEP_FREQUENCY = 0.13
 #: with the torque one step stale, d > k h / 2 with the feedthrough resolved; Gauss-Seidel,
 #: not analysed, keeps Jacobi's rule).
 DAMPING_PER_KH = {"jacobi": 2.0, "gauss-seidel": 2.0, "jacobi-feedthrough": 1.0}
-#: Largest internal RK4 step of the motor and the load [s] (at most a quarter of the
-#: communication step): the motor's Kloss slope damps at ~3e3 1/s, so lambda h <= 0.04.
-MAX_ROTOR_INTERNAL_STEP = 1.25e-5
+#: The rotors' internal RK4 step h (motor, load): at most a quarter of the communication step,
+#: and lambda_max h <= ROTOR_LAMBDA_H for the rotor's fastest rate lambda_max = max |dtau/dw| / J
+#: (:func:`rotor_internal_step`): the RK4 amplification then differs from exp(-lambda h) by
+#: (lambda h)^5 / 120 <= 1e-9 per step. The default motor's Kloss slope, 2 T_b / (s_b w_sync J)
+#: = 3.0e3 1/s, gives 1.33e-5 s; the default pump load's, 2 k_q w / J at twice the synchronous
+#: speed seen by the load, 2.8e2 1/s, gives 1.4e-4 s.
+ROTOR_LAMBDA_H = 0.04
+
+
+def rotor_internal_step(p: "DrivetrainParameters", op: dict, rotor: str) -> float:
+    """``max_internal_step`` [s] of the ``rotor`` ("motor" or "load") of the drivetrain ``p``
+    at its operating point ``op`` (:meth:`DrivetrainParameters.operating_point`): min(step / 4,
+    ROTOR_LAMBDA_H / lambda_max). lambda_max: the motor's Kloss torque
+    2 T_b s s_b / (s^2 + s_b^2), s = (w_sync - w) / w_sync, is steepest at s = 0, slope
+    2 T_b / (s_b w_sync); the load's k_v w + k_q w |w| has the slope k_v + 2 k_q |w|, bounded
+    at |w| = 2 w_sync / ratio (twice the speed the motor can drive it to)."""
+    if rotor == "motor":
+        rate = 2.0 * p.motor.T_breakdown / (p.motor.s_breakdown * op["omega_sync"] * p.motor.J)
+    elif rotor == "load":
+        w_bound = 2.0 * op["omega_sync"] * op["omega_load"] / op["omega1"]
+        rate = (op["k_v"] + 2.0 * op["k_q"] * w_bound) / p.load.J
+    else:
+        raise ValueError(f"rotor={rotor!r} must be 'motor' or 'load'")
+    return min(p.step / 4.0, ROTOR_LAMBDA_H / rate)
 
 
 #: Where the drivetrain's shafts are (:class:`DrivetrainParameters` ``shafts``): ``"fmus"``, a
@@ -283,7 +304,7 @@ class DrivetrainParameters:
 def _motor_start(p: DrivetrainParameters, op: dict, phi0: float, w0: float) -> dict:
     return {"J": p.motor.J, "omega_sync": op["omega_sync"], "T_breakdown": p.motor.T_breakdown,
             "s_breakdown": p.motor.s_breakdown, "phi_start": phi0, "w_start": w0,
-            "max_internal_step": min(p.step / 4, MAX_ROTOR_INTERNAL_STEP)}
+            "max_internal_step": rotor_internal_step(p, op, "motor")}
 
 
 def _shaft_start(s: ShaftParameters) -> dict:
@@ -292,7 +313,7 @@ def _shaft_start(s: ShaftParameters) -> dict:
 
 def _load_start(p: DrivetrainParameters, op: dict, phi0: float, w0: float) -> dict:
     return {"J": p.load.J, "k_v": op["k_v"], "k_q": op["k_q"], "phi_start": phi0, "w_start": w0,
-            "max_internal_step": min(p.step / 4, MAX_ROTOR_INTERNAL_STEP)}
+            "max_internal_step": rotor_internal_step(p, op, "load")}
 
 
 def _gear_start(p: DrivetrainParameters, omega1: float, t1: float, t2: float) -> dict:
