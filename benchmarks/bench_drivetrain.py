@@ -31,7 +31,8 @@ steady state (last 0.1 s) is printed with it: the speed-ratio error and the powe
 residual in % of the friction loss (steady_state: over whole mesh periods). A second table
 gives libcosim's stepping alone (its ``simulate_until`` call, ``simulate_libcosim(timings=)``):
 libcosim loads and unloads every FMU per execution (unpacking it into a directory of its own),
-about 30 ms for the three FMUs here, which a 0.4 s run cannot spread. The last line is one
+about 11-20 ms for the three FMUs here, which a 0.4 s run cannot spread
+(``bench_fmu_packaging.py``). The last line is one
 JSON object: ``rtf_libcosim``, ``rtf_fmpy_master`` (the 0.4 s run-up with the shafts in the gear
 FMU, libcosim and the fmpy master, everything timed), ``rtf_two_stage`` (the two-stage gearbox,
 fmpy master, resolved feedthrough), ``rtf_libcosim_stepping`` (the run-up, libcosim's stepping
