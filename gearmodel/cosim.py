@@ -154,6 +154,7 @@ def _callbacks(messages):
 
 
 _UNZIPPED = {}                  # SHA-256 of an FMU's bytes, and (path, size, mtime) -> (model description, directory)
+_DESCRIPTIONS = {}              # (path, size, mtime) -> model description (read from the archive)
 _UNZIP_LOCK = threading.Lock()
 _UNZIP_ROOT = []                # the process's private extraction directory, made on first use
 
@@ -201,6 +202,21 @@ def unzipped(fmu) -> tuple:
         _UNZIPPED[digest] = _UNZIPPED[key] = (read_model_description(os.path.join(folder, "modelDescription.xml")),
                                               folder)
         return _UNZIPPED[key]
+
+
+def model_description(fmu):
+    """The fmpy model description of an FMU archive, read once per process (keyed by the file's
+    path, size and modification time, so that a rebuilt FMU is read afresh); only
+    ``modelDescription.xml`` is read, nothing is extracted."""
+    from fmpy import read_model_description
+
+    path = Path(fmu).resolve()
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    with _UNZIP_LOCK:
+        if key not in _DESCRIPTIONS:
+            _DESCRIPTIONS[key] = read_model_description(str(path))
+        return _DESCRIPTIONS[key]
 
 
 class _Instances:

@@ -108,7 +108,7 @@ DAMPING_PER_KH = {"jacobi": 2.0, "gauss-seidel": 2.0, "jacobi-feedthrough": 1.0}
 #: and lambda_max h <= ROTOR_LAMBDA_H for the rotor's fastest rate lambda_max = max |dtau/dw| / J
 #: (:func:`rotor_internal_step`): the RK4 amplification then differs from exp(-lambda h) by
 #: (lambda h)^5 / 120 <= 1e-9 per step. The default motor's Kloss slope, 2 T_b / (s_b w_sync J)
-#: = 3.0e3 1/s, gives 1.33e-5 s; the default pump load's, 2 k_q w / J at twice the synchronous
+#: = 3.1e3 1/s, gives 1.29e-5 s; the default pump load's, 2 k_q w / J at twice the synchronous
 #: speed seen by the load, 2.8e2 1/s, gives 1.4e-4 s.
 ROTOR_LAMBDA_H = 0.04
 

@@ -43,9 +43,9 @@ coupling is the same Jacobi step, so the results are bit for bit those of :func:
 on the assembly's archive (which runs libcosim's default pool). Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
 
-Every libcosim execution here is built and run inside :func:`libcosim_on_one_core` (unless
-``one_core=False``), which matters where libcosim has worker threads (:func:`run_libcosim`):
-it confines them to the calling thread's core, where their spinning hand-off costs least.
+:func:`run_libcosim`, whose execution has libcosim's worker threads, runs inside
+:func:`libcosim_on_one_core` (unless ``one_core=False``): it confines them to the calling
+thread's core, where their spinning hand-off costs least.
 """
 from __future__ import annotations
 
@@ -90,8 +90,8 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
     Connectors: every connected input and every Real output of each component (fmpy records
     the output connectors; the assemblies couple Real variables only). Each FMU file is stored once under ``resources/``.
     The default experiment carries libcosim's OSP annotation (its fixed step ``step`` without
-    worker threads, :func:`libcosim_ssd`), which libcosim uses when no step is given to it
-    (e.g. ``cosim run``); other importers ignore it.
+    worker threads, :func:`libcosim_ssd`; for a step of whole nanoseconds), which libcosim uses
+    when no step is given to it (e.g. ``cosim run``); other importers ignore it.
     """
     path = Path(path)
     if path.suffix != ".ssp":
@@ -148,8 +148,10 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
         u = SubElement(units_el, _q("ssc", "Unit"), name=name)
         SubElement(u, _q("ssc", "BaseUnit"), {k: str(v) for k, v in base.items()})
     experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
-    if round(step * 1e9) >= 1:   # libcosim's time unit is the nanosecond
-        _osp_fixed_step(experiment, int(round(step * 1e9)))
+    try:   # a step libcosim can take (whole nanoseconds)
+        _osp_fixed_step(experiment, libcosim_steps(stop_time, step)[1])
+    except ValueError:
+        pass
 
     xml = b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -236,7 +238,7 @@ def _run_ssp_execution(execution, n: int, h_ns: int, record) -> np.ndarray:
 
 
 def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=None,
-                      timings: dict | None = None, one_core: bool = True) -> np.ndarray:
+                      timings: dict | None = None) -> np.ndarray:
     """Run ``assembly`` with libcosim's fixed-step algorithm (libcosimpy), the fast master:
     the execution of :func:`libcosim_execution` (its instances, start values and connections,
     libcosim's fixed step without worker threads), the whole run one ``simulate_until`` call,
@@ -249,22 +251,20 @@ def simulate_libcosim(assembly: Assembly, stop_time: float, step: float, record=
     t_1 ... t_N (the end of each step) and a column per recorded output (default: every Real
     output of every instance). A ``timings`` dict gets ``run_s``, the wall-clock seconds of the
     ``simulate_until`` call alone (initialization and the steps: what libcosim's own real-time
-    factor measures), the rest being the loading of the FMUs and the recording. ``one_core``:
-    the execution on the calling thread's core (:func:`libcosim_on_one_core`; pass False for
-    runs in parallel).
+    factor measures), the rest being the loading of the FMUs and the recording. Runs in
+    parallel threads or processes need nothing more: the execution has no threads of its own.
     """
     n, h_ns = libcosim_steps(stop_time, step)
-    with libcosim_on_one_core(one_core):
-        execution, index, variables = libcosim_execution(
-            [(inst.name, inst.fmu, inst.start) for inst in assembly.instances], assembly.connections, h_ns,
-            n * h_ns * 1e-9, assembly.name)
-        outputs = {f"{name}.{v.name}": (index[name], v.valueReference) for name, vs in variables.items()
-                   for v in vs.values() if v.type == "Real" and v.causality == "output"}
-        columns = list(record) if record is not None else list(outputs)
-        for c in columns:
-            if c not in outputs:
-                raise ValueError(f"record {c!r} is not an output of the assembly")
-        return libcosim_run(execution, n, h_ns, {c: outputs[c] for c in columns}, timings)
+    execution, index, variables = libcosim_execution(
+        [(inst.name, inst.fmu, inst.start) for inst in assembly.instances], assembly.connections, h_ns,
+        n * h_ns * 1e-9, assembly.name)
+    outputs = {f"{name}.{v.name}": (index[name], v.valueReference) for name, vs in variables.items()
+               for v in vs.values() if v.type == "Real" and v.causality == "output"}
+    columns = list(record) if record is not None else list(outputs)
+    for c in columns:
+        if c not in outputs:
+            raise ValueError(f"record {c!r} is not an output of the assembly")
+    return libcosim_run(execution, n, h_ns, {c: outputs[c] for c in columns}, timings)
 
 
 def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str = "assembly") -> bytes:
@@ -318,6 +318,15 @@ def _osp_fixed_step(experiment, h_ns: int) -> None:
                baseStepSize=repr((h_ns + 0.5) * 1e-9), numWorkerThreads="0")
 
 
+def _libcosim_error() -> str:
+    """libcosimc's message of its last error (libcosimpy's own exception does not carry it)."""
+    try:
+        from libcosimpy._internal import get_last_error_message
+        return get_last_error_message() or "no message"
+    except (ImportError, AttributeError, OSError, UnicodeDecodeError):
+        return "no message"
+
+
 def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name: str = "assembly",
                        descriptions: dict | None = None):
     """A libcosimpy ``CosimExecution`` of the FMU instances ``(name, FMU path, start values)``
@@ -326,7 +335,8 @@ def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name
     from a private temporary directory (removed once loaded); returns ``(execution, {instance:
     slave index}, {instance: {variable name: fmpy ScalarVariable}})``. ``descriptions``: the FMUs'
     fmpy model descriptions by instance where the caller has them (else read once per process,
-    :func:`gearmodel.cosim.unzipped`).
+    :func:`gearmodel.cosim.model_description`). Two instances may share an FMU file; two files
+    with one GUID are refused (libcosim's importer would run one of them for both).
 
     Checked before libcosim loads anything, each with a ``ValueError`` naming it: every start
     value is a Real parameter or input of its FMU, every connection goes from a Real output to a
@@ -339,12 +349,18 @@ def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name
     from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-    from gearmodel.cosim import unzipped
+    from gearmodel.cosim import model_description
 
-    variables = {}
+    variables, guids = {}, {}
     for inst_name, fmu, start in instances:
-        md = (descriptions or {}).get(inst_name) or unzipped(fmu)[0]
+        md = (descriptions or {}).get(inst_name) or model_description(fmu)
         variables[inst_name] = {v.name: v for v in md.modelVariables}
+        # libcosim's SSP loader imports every FMU through one importer, which keeps one FMU per
+        # GUID: a second file with the same GUID would run the first one's code
+        other = guids.setdefault(md.guid, Path(fmu).resolve())
+        if other != Path(fmu).resolve():
+            raise ValueError(f"instance {inst_name}: {fmu} has the GUID {md.guid} of {other}; libcosim would run the "
+                             "one FMU for both (give the FMUs their own GUIDs)")
         for key in start:
             v = variables[inst_name].get(key)
             if v is None or v.type != "Real" or v.causality not in ("parameter", "input"):
@@ -362,8 +378,8 @@ def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name
         ssd.write_bytes(libcosim_ssd(instances, connections, h_ns, stop_time, name))
         try:
             execution = CosimExecution.from_ssp_file(folder)
-        except AssertionError as exc:
-            raise RuntimeError(f"libcosim could not load the assembly {name!r}: {exc}") from None
+        except AssertionError:
+            raise RuntimeError(f"libcosim could not load the assembly {name!r}: {_libcosim_error()}") from None
     index = {info.name.decode(): info.index for info in execution.slave_infos()}
     if sorted(index) != sorted(inst_name for inst_name, _, _ in instances):
         raise RuntimeError(f"libcosim loaded the instances {sorted(index)}, not those of the assembly {name!r}")
@@ -445,9 +461,11 @@ def libcosim_run(execution, n: int, h_ns: int, columns: dict, timings: dict | No
     read = real_samples_reader(observer)
     for j, (name, (idx, ref)) in enumerate(columns.items()):
         steps, times, values = read(idx, ref, n)
-        if len(values) != n or list(steps[:1]) != [1] or steps[-1] != n or times[0] != h_ns or times[-1] != n * h_ns:
-            raise RuntimeError(f"libcosim recorded {len(values)} of {n} samples of {name} "
-                               f"(or not on the grid of {h_ns} ns)")
+        if len(values) != n or list(steps[:1]) != [1] or steps[-1] != n:
+            raise RuntimeError(f"libcosim recorded {len(values)} of {n} samples of {name}")
+        if times[0] != h_ns or times[-1] != n * h_ns:
+            raise RuntimeError(f"libcosim recorded {name} at {times[0]} ... {times[-1]} ns, not on the grid of "
+                               f"{h_ns} ns from 0 ({h_ns} ... {n * h_ns} ns)")
         rows[:, j + 1] = values
     return structured_result(["time"] + list(columns), rows)
 

@@ -357,6 +357,36 @@ def test_libcosim_master_refuses_what_libcosim_cannot_run(fmus):
     np.testing.assert_allclose(res["load.w"], res["time"] * 1.0 / 2.0, rtol=1e-12)
 
 
+def test_libcosim_master_refuses_two_files_of_one_guid_and_names_why_an_fmu_failed(fmus, native_fmu, tmp_path):
+    """libcosim's SSP loader keeps one FMU per GUID: two different files with one GUID are refused
+    before loading (a copy is one file's bytes under another path; the same file twice is fine).
+    An FMU that fails to instantiate (the native gear FMU with its table damaged, repacked) is
+    reported with libcosim's reason, the FMU's own message."""
+    import shutil
+    import zipfile
+
+    load = fmus["components"]["InertiaLoad"]
+    copy = tmp_path / "copy" / "InertiaLoad.fmu"
+    copy.parent.mkdir()
+    shutil.copyfile(load, copy)
+    start = {"J": 2.0, "tau": 1.0, "k_v": 0.0, "k_q": 0.0, "w_start": 0.0}
+    same = dt.Assembly((dt.Instance("a", load, start), dt.Instance("b", load, start)), ())
+    assert len(dt.simulate_libcosim(same, 1e-3, 1e-4)) == 10
+    two = dt.Assembly((dt.Instance("a", load, start), dt.Instance("b", copy, start)), ())
+    with pytest.raises(ValueError, match=r"instance b: .* has the GUID .* of .*InertiaLoad\.fmu; libcosim would run"):
+        dt.simulate_libcosim(two, 1e-3, 1e-4)
+    bad = tmp_path / "bad" / "HelicalGearPair.fmu"
+    bad.parent.mkdir()
+    with zipfile.ZipFile(native_fmu) as zin, zipfile.ZipFile(bad, "w") as zout:
+        for item in zin.infolist():
+            data = bytearray(zin.read(item.filename))
+            if item.filename == "resources/mesh_table.bin":
+                data[1000] ^= 1
+            zout.writestr(item, bytes(data))
+    with pytest.raises(RuntimeError, match=r"libcosim could not load .*mesh_table\.bin does not match the SHA-256"):
+        dt.simulate_libcosim(dt.Assembly((dt.Instance("gear", bad, {}),), ()), 1e-2, 1e-3)
+
+
 def test_an_fmu_rewritten_in_place_is_extracted_afresh(fmus, tmp_path):
     """The master extracts each FMU once per process (cosim.unzipped), keyed by its bytes'
     SHA-256: another FMU written to the same path is run as itself, not as the cached one."""
