@@ -38,7 +38,7 @@ master: :func:`libcosim_execution` writes a minimal ``SystemStructure.ssd`` of i
 slaves then step on the calling thread: libcosim's worker pool hands each slave's step to a
 thread that waits by spinning (``utility::thread_pool``), which for FMUs whose step takes
 microseconds costs more than the steps (the three-FMU drivetrain: 55-80 us per communication
-step across cores, 25-31 us with the workers on one core, 13-15 us without workers). The
+step across cores, 25-31 us with the workers on one core, 12-15 us without workers). The
 coupling is the same Jacobi step, so the results are bit for bit those of :func:`run_libcosim`
 on the assembly's archive (which runs libcosim's default pool). Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
@@ -343,7 +343,7 @@ def libcosim_execution(instances, connections, h_ns: int, stop_time: float, name
     Real input. Why no worker threads: libcosim's pool hands every slave's step to a worker
     thread that waits by spinning, which for FMUs whose step takes microseconds costs more than
     the steps (the three-FMU drivetrain: 25-31 us per step on one core, 55-80 us across cores,
-    ≈ 13 us without workers; docs/drivetrain.md)."""
+    12-15 us without workers; docs/drivetrain.md)."""
     import tempfile
 
     from libcosimpy.CosimExecution import CosimExecution
