@@ -322,14 +322,21 @@ def test_energy_balance_without_friction_counts_the_moving_load_centre(small_tab
 
 
 # ----------------------------------------------------------------------------- integrator
-def test_stepper_matches_the_dop853_reference(small_table):
-    p = d3.Parameters3D(mu=0.05)
-    m = d3.prepare(small_table, p)
+def _stepper_and_dop853(table, p: "d3.Parameters3D", periods: int):
+    """The stepper and the DOP853 reference over ``periods`` mesh periods at 32 steps each, from
+    the state after as many settling periods: (model, stepper states, reference states, start, dt, T2)."""
+    m = d3.prepare(table, p)
     T2 = d3.mean_load_torque(m, 1000.0)
     dt = m.pitch / p.omega1 / 32
-    x = d3.simulate(m, d3.static_equilibrium(m), dt, 10 * 32, 1000.0, T2, omega_ref=p.omega1)[-1]
-    xs = d3.simulate(m, x, dt, 10 * 32, 1000.0, T2, omega_ref=p.omega1)
+    x = d3.simulate(m, d3.static_equilibrium(m), dt, periods * 32, 1000.0, T2, omega_ref=p.omega1)[-1]
+    xs = d3.simulate(m, x, dt, periods * 32, 1000.0, T2, omega_ref=p.omega1)
     ref = d3.reference_solution(m, x, np.arange(xs.shape[0]) * dt, 1000.0, T2, omega_ref=p.omega1)
+    return m, xs, ref, x, dt, T2
+
+
+def test_stepper_matches_the_dop853_reference(small_table):
+    p = d3.Parameters3D(mu=0.05)
+    m, xs, ref, x, dt, T2 = _stepper_and_dop853(small_table, p, 10)
     for name, i in (("dte", None), ("x1", 0), ("psi_y1", 4)):
         a = d3.outputs(m, xs)["dte"] if i is None else xs[:, i]
         r = d3.outputs(m, ref)["dte"] if i is None else ref[:, i]
@@ -399,12 +406,7 @@ def test_energy_balance_with_the_gears_off_mid_span(small_table):
 def test_stepper_matches_the_dop853_reference_off_mid_span(small_table):
     # the stepper's linear part (K_b in A) against rhs (K_b q applied directly)
     p = d3.Parameters3D(mu=0.05, bearing_offset1=0.03, bearing_offset2=-0.09)
-    m = d3.prepare(small_table, p)
-    T2 = d3.mean_load_torque(m, 1000.0)
-    dt = m.pitch / p.omega1 / 32
-    x = d3.simulate(m, d3.static_equilibrium(m), dt, 5 * 32, 1000.0, T2, omega_ref=p.omega1)[-1]
-    xs = d3.simulate(m, x, dt, 5 * 32, 1000.0, T2, omega_ref=p.omega1)
-    ref = d3.reference_solution(m, x, np.arange(xs.shape[0]) * dt, 1000.0, T2, omega_ref=p.omega1)
+    _, xs, ref, _, _, _ = _stepper_and_dop853(small_table, p, 5)
     for name, i in (("y1", 1), ("psi_x1", 3), ("x2", 6)):
         # the 6-DOF stepper's requirement: 0.5 % of the fluctuation RMS
         assert np.sqrt(np.mean((xs[:, i] - ref[:, i]) ** 2)) < 0.005 * np.std(ref[:, i]), name
