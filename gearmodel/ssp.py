@@ -128,21 +128,8 @@ def write_ssp(assembly: Assembly, path, stop_time: float, step: float, descripti
                 SubElement(c, _q("ssc", "Real"), **({"unit": var.unit} if var.unit else {}))
                 if var.unit:
                     used_units[var.unit] = units.get(var.unit, {})
-        if inst.start:
-            bindings = SubElement(comp, _q("ssd", "ParameterBindings"))
-            binding = SubElement(bindings, _q("ssd", "ParameterBinding"))
-            values = SubElement(binding, _q("ssd", "ParameterValues"))
-            pset = SubElement(values, _q("ssv", "ParameterSet"), version="1.0", name=f"{inst.name}_start")
-            params = SubElement(pset, _q("ssv", "Parameters"))
-            for key, value in inst.start.items():
-                p = SubElement(params, _q("ssv", "Parameter"), name=key)
-                unit = variables[key].unit
-                SubElement(p, _q("ssv", "Real"), value=repr(float(value)), **({"unit": unit} if unit else {}))
-    connections = SubElement(system, _q("ssd", "Connections"))
-    for src, dst in assembly.connections:
-        (a, _, x), (b, _, y) = src.partition("."), dst.partition(".")
-        SubElement(connections, _q("ssd", "Connection"), startElement=a, startConnector=x,
-                   endElement=b, endConnector=y)
+        _start_values(comp, inst.name, inst.start, {k: variables[k].unit for k in inst.start})
+    _connections(system, assembly.connections)
     units_el = SubElement(root, _q("ssd", "Units"))
     for name, base in sorted(used_units.items()):
         u = SubElement(units_el, _q("ssc", "Unit"), name=name)
@@ -290,21 +277,34 @@ def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str 
         connectors = SubElement(comp, _q("ssd", "Connectors"))
         for var, kind in ends.get(inst_name, []):
             SubElement(SubElement(connectors, _q("ssd", "Connector"), name=var, kind=kind), _q("ssc", "Real"))
-        if start:
-            pset = SubElement(SubElement(SubElement(SubElement(comp, _q("ssd", "ParameterBindings")),
-                                                    _q("ssd", "ParameterBinding")), _q("ssd", "ParameterValues")),
-                              _q("ssv", "ParameterSet"), version="1.0", name=f"{inst_name}_start")
-            params = SubElement(pset, _q("ssv", "Parameters"))
-            for key, value in start.items():
-                SubElement(SubElement(params, _q("ssv", "Parameter"), name=key), _q("ssv", "Real"),
-                           value=repr(float(value)))
+        _start_values(comp, inst_name, start)
+    _connections(system, connections)
+    experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
+    _osp_fixed_step(experiment, h_ns)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
+
+
+def _start_values(component, name: str, start: dict, units: dict | None = None) -> None:
+    """A component's start values as its inline parameter set ``<name>_start`` (``repr``:
+    exact), each with its unit where ``units`` gives one."""
+    if not start:
+        return
+    binding = SubElement(SubElement(component, _q("ssd", "ParameterBindings")), _q("ssd", "ParameterBinding"))
+    pset = SubElement(SubElement(binding, _q("ssd", "ParameterValues")), _q("ssv", "ParameterSet"), version="1.0",
+                      name=f"{name}_start")
+    params = SubElement(pset, _q("ssv", "Parameters"))
+    for key, value in start.items():
+        unit = (units or {}).get(key)
+        SubElement(SubElement(params, _q("ssv", "Parameter"), name=key), _q("ssv", "Real"), value=repr(float(value)),
+                   **({"unit": unit} if unit else {}))
+
+
+def _connections(system, connections) -> None:
+    """The system's ``ssd:Connections`` of ``("a.output", "b.input")`` pairs."""
     links = SubElement(system, _q("ssd", "Connections"))
     for src, dst in connections:
         (a, _, x), (b, _, y) = src.partition("."), dst.partition(".")
         SubElement(links, _q("ssd", "Connection"), startElement=a, startConnector=x, endElement=b, endConnector=y)
-    experiment = SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0", stopTime=repr(float(stop_time)))
-    _osp_fixed_step(experiment, h_ns)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8")
 
 
 def _osp_fixed_step(experiment, h_ns: int) -> None:

@@ -35,6 +35,8 @@ from pathlib import Path
 
 import pytest
 
+from test_native_table import _resealed   # a table file with one field changed and its SHA-256 resealed
+
 from gearmodel import native_table
 from gearmodel.fmu_native import find_compiler
 
@@ -319,16 +321,6 @@ def _table_reader(cc, data: bytes, tmp_path: Path, env: dict):
     run = _run([exe, tmp_path], timeout=60, env=env)
     assert "runtime error" not in run.stderr and "Sanitizer" not in run.stderr, _show(run)
     return run
-
-
-def _resealed(data: bytes, at: int, fmt: str, value) -> bytes:
-    import hashlib
-    import struct
-
-    out = bytearray(data)
-    struct.pack_into(fmt, out, at, value)
-    out[-32:] = hashlib.sha256(bytes(out[:-32])).digest()
-    return bytes(out)
 
 
 @pytest.mark.parametrize("scalar, value", [(None, None), ("z1", math.inf), ("base_radius1", math.inf),
