@@ -264,8 +264,8 @@ def _host_outputs(exe, fmu_dir, *args) -> dict:
 
 
 def test_results_do_not_depend_on_the_instruction_set(cc, host, extracted, work):
-    """The shipped binary (-O3; its stepper in an AVX2 and a baseline x86-64 variant, the
-    AVX2 one on processors that have it) and a baseline-only build at -O1 (scalar code,
+    """The shipped binary (-O3; its stepper and the products of its matrix exponentials in
+    AVX-512F, AVX2 and baseline x86-64 variants, the widest the processor has) and a baseline-only build at -O1 (scalar code,
     GEARMODEL_BASELINE_ONLY) of the FMU's own sources give the same bits after 1 s of the
     paper case (host.c prints %.17g). Exact equality, because the claim is that the
     results do not depend on the processor: no FP contraction, and vector lanes round as

@@ -18,17 +18,29 @@
 
 static const double PADE6[7] = {1.0, 1.0 / 2, 5.0 / 44, 1.0 / 66, 1.0 / 792, 1.0 / 15840, 1.0 / 665280};
 
-void dense_matmul(int n, int m, int p, const double *a, const double *b, double *c) {
+/* Each c[i][j] is 0 + a[i][0] b[0][j] + a[i][1] b[1][j] + ..., summed from the left; the loop
+ * runs over k outside j, so that a row of c is formed as independent sums over its columns
+ * (the same roundings in the same order, without one long chain per element). Static, so
+ * that its clones' dispatcher is not exported. */
+DENSE_HOT_CLONES
+static void matmul_rows(int n, int m, int p, const double *restrict a, const double *restrict b, double *restrict c) {
     int i, j, k;
-    for (i = 0; i < n; i++)
-        for (j = 0; j < p; j++) {
-            double s = 0.0;
-            for (k = 0; k < m; k++) s += a[i * m + k] * b[k * p + j];
-            c[i * p + j] = s;
+    for (i = 0; i < n; i++) {
+        double *restrict ci = c + i * p;
+        for (j = 0; j < p; j++) ci[j] = 0.0;
+        for (k = 0; k < m; k++) {
+            const double aik = a[i * m + k], *restrict bk = b + k * p;
+            for (j = 0; j < p; j++) ci[j] += aik * bk[j];
         }
+    }
+}
+
+void dense_matmul(int n, int m, int p, const double *restrict a, const double *restrict b, double *restrict c) {
+    matmul_rows(n, m, p, a, b, c);
 }
 
 /* dense_solve without the size limit (the callers' arrays hold n x n and n x m). */
+DENSE_HOT_CLONES
 static int solve_any(int n, double *a, int m, double *b) {
     int i, j, k;
     for (k = 0; k < n; k++) {
@@ -59,12 +71,15 @@ static int solve_any(int n, double *a, int m, double *b) {
             for (j = 0; j < m; j++) b[i * m + j] -= f * b[k * m + j];
         }
     }
-    for (k = n - 1; k >= 0; k--)
-        for (j = 0; j < m; j++) {
-            double s = b[k * m + j];
-            for (i = k + 1; i < n; i++) s -= a[k * n + i] * b[i * m + j];
-            b[k * m + j] = s / a[k * n + k];
+    /* back substitution: b[k][j] - a[k][k+1] b[k+1][j] - ... in that order, by rows of b */
+    for (k = n - 1; k >= 0; k--) {
+        double *bk = b + k * m;
+        for (i = k + 1; i < n; i++) {
+            const double aki = a[k * n + i], *bi = b + i * m;
+            for (j = 0; j < m; j++) bk[j] -= aki * bi[j];
         }
+        for (j = 0; j < m; j++) bk[j] = bk[j] / a[k * n + k];
+    }
     return 0;
 }
 

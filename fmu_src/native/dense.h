@@ -6,6 +6,18 @@
 
 #define DENSE_MAX 32
 
+/* The instruction sets of the hot loops (the sub-steps, the products of the matrix exponential),
+ * one clone each, chosen at load time by GCC's function multi-versioning on x86-64 Linux:
+ * AVX-512F, AVX2 and baseline x86-64. Compiled without floating-point contraction, every
+ * clone gives the same bits (GEARMODEL_BASELINE_ONLY builds the baseline alone, which
+ * tests/test_fmu_native_c.py compares bit for bit); none under the address sanitizer. */
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
+    && !defined(__SANITIZE_ADDRESS__) && !defined(GEARMODEL_BASELINE_ONLY)
+#define DENSE_HOT_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#else
+#define DENSE_HOT_CLONES
+#endif
+
 /* out = exp(a) (n x n) by scaling and squaring with the [6/6] Pade approximant. 0 on
  * success, nonzero if n is out of range or the Pade denominator is singular. */
 int dense_expm(int n, const double *a, double *out);
@@ -24,8 +36,8 @@ int dense_solve(int n, double *a, int m, double *b);
 /* The largest eigenvalue of the symmetric n x n matrix a (cyclic Jacobi rotations). */
 double dense_sym_max_eigenvalue(int n, const double *a);
 
-/* c (n x p) = a (n x m) b (m x p). */
-void dense_matmul(int n, int m, int p, const double *a, const double *b, double *c);
+/* c (n x p) = a (n x m) b (m x p); c overlaps neither a nor b. */
+void dense_matmul(int n, int m, int p, const double *restrict a, const double *restrict b, double *restrict c);
 
 /* The balancing of an exponential integrator's (A, B) for step h (nx states, nb inputs):
  * as = D^-1 A D, bs = D^-1 B S with the state scales dsc (D = diag(dsc), given) and the input

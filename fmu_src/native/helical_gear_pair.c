@@ -703,10 +703,7 @@ HOT_INLINE void block_apply(const double *restrict base, const double *restrict 
  * into it, whose start is in `prev` (x[0..11]). One sub-step: the product of x_n's
  * state columns, the mesh at x_n, the stage at t + h/3 and its mesh, the stage at
  * t + 2h/3 and its mesh; the inputs at x_n and at the last stage complete the product.
- * Built for AVX2 and for baseline x86-64, chosen at load time where the toolchain
- * supports it (no FMA either way: the results are the same on every processor;
- * GEARMODEL_BASELINE_ONLY builds the baseline alone, which tests/test_fmu_native_c.py
- * compares bit for bit). */
+ * Built for each instruction set of DENSE_HOT_CLONES (dense.h), the same bits on each. */
 HOT_INLINE long substeps_body(const Model *m, const Propagator *p, int state, long n, double *bias,
                               const double *dbias, double *cur, double *prev, int *event, int *seen) {
     const double *M = p->step_t, ip = 1.0 / m->pitch;
@@ -751,19 +748,13 @@ HOT_INLINE long substeps_body(const Model *m, const Propagator *p, int state, lo
  * for T1, T2 affine in time (the bias of sub-step k is bias_0 + k dbias, one vector add per
  * sub-step; bias is advanced in place). Two functions, so that the shaftless loop has no
  * test in it. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
-    && !defined(__SANITIZE_ADDRESS__) && !defined(GEARMODEL_BASELINE_ONLY)
-#define SUBSTEP_CLONES __attribute__((target_clones("avx2", "default")))
-#else
-#define SUBSTEP_CLONES
-#endif
-SUBSTEP_CLONES
+DENSE_HOT_CLONES
 static long substeps(const Model *m, const Propagator *p, int state, long n, double *bias, double *cur, double *prev,
                      int *event, int *seen) {
     return substeps_body(m, p, state, n, bias, NULL, cur, prev, event, seen);
 }
 
-SUBSTEP_CLONES
+DENSE_HOT_CLONES
 static long substeps_sloped(const Model *m, const Propagator *p, int state, long n, double *bias, const double *dbias,
                             double *cur, double *prev, int *event, int *seen) {
     return substeps_body(m, p, state, n, bias, dbias, cur, prev, event, seen);

@@ -630,9 +630,7 @@ static inline void product(const double *restrict M, int ld, int rows, int cols,
 
 /* The n sub-steps of gearmodel.dynamics3d.advance from x (in place), b2, b3, bx the
  * constant inputs' shares. */
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) && !defined(__SANITIZE_ADDRESS__)
-__attribute__((target_clones("avx2", "default")))
-#endif
+DENSE_HOT_CLONES
 static void substeps(const Model *m, const Step3D *st, long n, const double *b2, const double *b3, const double *bx,
                      double *x) {
     double sx[NSX_PAD], y[NOBS], t[NX], t2[NX], u1[NU], u2[NU], u3[NU], o[NOBS];
