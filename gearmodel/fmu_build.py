@@ -537,7 +537,7 @@ def main(argv=None) -> int:
                 "(default: the paper's z=31/102, m_n=4.5e-3 m, beta=28.34 deg, b=0.04 m); [table] torque "
                 "(nominal T1, default 1000 N m) and MeshOptions fields; [parameters] mu, c_mesh [N s/m], "
                 "k_bearing [N/m], c_bearing [N s/m], m1, m2 [kg], J1, J2 [kg m2], omega1_start "
-                "(default 31.56 rad/s = P/T1), max_internal_step [s] (default: 2/3 of a table interval at omega1_start); [inputs] T1, T2 [N m]; "
+                "(default 31.56 rad/s = P/T1), max_internal_step [s] (default: one interval of the computed table grid at omega1_start, 2/3 of one for a table not resampled); [inputs] T1, T2 [N m]; "
                 "[experiment] start_time, stop_time, step_size [s] (default 0, 0.1, 1e-3); "
                 f"[limits] torque_factor (default {DEFAULT_TORQUE_FACTOR:g}). See README.md, \"The FMU\"."))
     parser.add_argument("--config", metavar="FILE", help="TOML or JSON gear-set configuration (default: the paper case)")

@@ -1,0 +1,145 @@
+"""Speed of the native HelicalGearPair FMU of this checkout against the one an earlier revision
+builds, side by side in one run.
+
+    python benchmarks/bench_native_stepper.py [--base e7ddd15] [--rounds 9]
+
+The base revision is checked out into a temporary git worktree and builds its native gear FMU
+(the paper case) there, in its own Python process; this checkout builds its own. Both run the
+paper case for 1 s at a 1 ms communication step, at the FMUs' default internal step, in
+interleaved rounds (every round runs every case once, so a change of the shared machine's load
+hits all cases alike), in the two hosts of issue 9's criteria:
+
+* ``C host``          tests/native/host.c (dlopen, no Python; the wall time of its stepping
+                      loop, as it reports it: first step with its propagator included);
+* ``FMU2Slave loop``  fmpy's FMU2Slave: one doStep and one getReal of all Real outputs per step
+                      (the loop is timed; instantiation and initialization are not).
+
+The C host's final theta1, omega1 and F_mesh (printed with 17 digits) must be the same for
+both FMUs (else the script stops): a change that only makes the stepper faster gives the same
+bits. The table gives medians of the wall time and the real-time factor (simulated / wall
+time); the last line is one JSON object with the headline figures.
+
+Needs git, this repository's history (the base revision) and a C compiler.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))
+
+from fmpy import extract, read_model_description  # noqa: E402
+from fmpy.fmi2 import FMU2Slave  # noqa: E402
+
+from gearmodel.fmu_build import build_fmu  # noqa: E402
+from gearmodel.fmu_native import find_compiler  # noqa: E402
+
+STOP_TIME, STEP = 1.0, 1e-3   # s: tests/native/host.c's run
+BUILD = """
+import sys
+from pathlib import Path
+sys.path.insert(0, sys.argv[1])
+from gearmodel.fmu_build import build_fmu
+print(build_fmu(out_dir=Path(sys.argv[2]), cache_dir=Path(sys.argv[3]), backend="native"))
+"""
+
+
+def build_base(rev: str, tmp: Path) -> Path:
+    """The base revision's native gear FMU, built in a worktree by that revision's code."""
+    tree = tmp / "base_tree"
+    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-f", str(tree), rev], check=True,
+                   capture_output=True)
+    try:
+        out = subprocess.run([sys.executable, "-c", BUILD, str(tree), str(tmp / "base_fmu"), str(tmp / "base_cache")],
+                             check=True, cwd=tree, capture_output=True, text=True).stdout
+    finally:
+        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    return Path(out.strip().splitlines()[-1])
+
+
+def c_host(exe: Path, unzip: str) -> tuple[float, tuple[str, ...]]:
+    """tests/native/host.c: the wall time of its stepping loop, and its final outputs' digits."""
+    out = subprocess.run([str(exe), unzip], capture_output=True, text=True, check=True).stdout
+    values = tuple(re.findall(r"^(?:theta1|omega1|F_mesh) = (\S+)$", out, re.M))
+    return float(json.loads(out.strip().splitlines()[-1])["wall_s"]), values
+
+
+def fmpy_loop(md, unzip: str) -> float:
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="HelicalGearPair", instanceName="bench")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    n = int(round(STOP_TIME / STEP))
+    t0 = time.perf_counter()
+    for k in range(n):
+        fmu.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
+        fmu.getReal(outputs)
+    wall = time.perf_counter() - t0
+    fmu.terminate()
+    fmu.freeInstance()
+    return wall
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--base", default="e7ddd15", help="base git revision (default e7ddd15)")
+    parser.add_argument("--rounds", type=int, default=9, help="interleaved rounds, medians reported (>= 5)")
+    args = parser.parse_args(argv)
+    if args.rounds < 5:
+        parser.error("--rounds must be >= 5")
+    cc = find_compiler()
+    if cc is None:
+        print("bench_native_stepper: no C compiler found (set CC)", file=sys.stderr)
+        return 2
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        fmus = {"base " + args.base: build_base(args.base, tmp),
+                "this checkout": build_fmu(out_dir=tmp / "now", cache_dir=tmp / "cache", backend="native")}
+        exe = tmp / "host"
+        subprocess.run([*cc.split(), "-std=c99", "-O2", "-pthread", str(REPO / "tests" / "native" / "host.c"),
+                        "-o", str(exe), "-ldl", "-lm"], check=True)
+        cases, finals = {}, {}
+        for i, (name, path) in enumerate(fmus.items()):
+            unzip = extract(str(path), unzipdir=str(tmp / f"unzip{i}"))
+            md = read_model_description(str(path))
+            cases[(name, "C host")] = lambda u=unzip: c_host(exe, u)
+            cases[(name, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u)
+        times = {k: [] for k in cases}
+        for _ in range(args.rounds):
+            for key, fn in cases.items():
+                result = fn()
+                if isinstance(result, tuple):
+                    result, finals[key[0]] = result
+                times[key].append(result)
+    if len(set(finals.values())) != 1:
+        print(f"bench_native_stepper: the FMUs' final outputs differ: {finals}", file=sys.stderr)
+        return 1
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"native HelicalGearPair FMU, paper case: {STOP_TIME:g} s at {STEP:g} s, median of {args.rounds} "
+          f"interleaved rounds; final theta1, omega1, F_mesh identical: {', '.join(next(iter(finals.values())))}")
+    print(f"{'FMU':<20} {'host':<16} {'wall [ms]':>10} {'real-time factor':>17}")
+    for (name, host), t in med.items():
+        print(f"{name:<20} {host:<16} {1e3 * t:>10.3f} {STOP_TIME / t:>16.1f}x")
+    base, now = list(fmus)
+    rtf = {f"rtf_{'base' if name == base else 'now'}_{host.replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}":
+           round(STOP_TIME / t, 2) for (name, host), t in med.items()}
+    for host in ("C host", "FMU2Slave loop"):
+        rtf[f"speedup_{host.replace(' ', '_').replace('FMU2Slave_loop', 'fmpy_loop')}"] = round(
+            med[(base, host)] / med[(now, host)], 3)
+    rtf["base"] = args.base
+    print(json.dumps(rtf, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
