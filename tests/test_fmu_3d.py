@@ -12,21 +12,25 @@ bit for bit.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import shlex
+import struct
 import subprocess
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.validation import validate_fmu
 
 from gearmodel import dynamics3d as d3
 from gearmodel.dynamics3d.fmu_build import build_native_3d, build_pythonfmu_3d
-from gearmodel.dynamics3d.table_file import load_table_3d
+from gearmodel.dynamics3d import table_file
+from gearmodel.dynamics3d.table_file import load_native_table_3d, load_table_3d
 from gearmodel.fmu_contract_3d import (BEARING_SPAN, GEAR_PAIR_3D_BEARING_OUTPUTS, GEAR_PAIR_3D_PARAMETERS,
                                        GEAR_PAIR_3D_STATE_OUTPUTS, HELICAL_GEAR_PAIR_3D)
 from gearmodel.fmu_native import NATIVE_DIR, find_compiler
@@ -44,7 +48,6 @@ class Fmu:
     """One instance through fmpy's FMU2Slave, log messages collected."""
 
     def __init__(self, path, name="gp"):
-        from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
         self.md = read_model_description(str(path))
         self.dir = str(extract(str(path)))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
@@ -111,7 +114,9 @@ def library_states(fmu: Fmu, n: int, h: float = 1e-3, bearing_outputs: bool = Fa
     p = {**info["parameters"], **overrides}
     kw = {k: p[k] for k in GEAR_PAIR_3D_PARAMETERS}
     kw["lock_tilt"], kw["omega1"] = p["lock_tilt"] == 1.0, p["omega1_start"]
-    model = d3.prepare(load_table_3d(f"{fmu.dir}/resources/mesh_table_3d.npz"), d3.Parameters3D(**kw))
+    table_path = f"{fmu.dir}/resources/{info['table_file']}"   # the native FMU's .bin, the pythonfmu FMU's .npz
+    load = load_native_table_3d if table_path.endswith(".bin") else load_table_3d
+    model = d3.prepare(load(table_path, info["table_hash"]), d3.Parameters3D(**kw))
     x = d3.static_equilibrium(model, info["inputs"]["T1"], p["omega1_start"])
     rows = [x]
     for _ in range(n):
@@ -144,6 +149,86 @@ def test_both_backends_validate_and_carry_the_contract(native3d, python3d):
                                                      <= 1e-15 * abs(float(y[6]))) for x, y in zip(a, b))
     with zipfile.ZipFile(native3d) as z:
         assert {"resources/mesh_table_3d.bin", "sources/HelicalGearPair3D.c"} <= set(z.namelist())
+
+
+# ---------------------------------------------------------------------------- the table file
+def _resealed(raw: bytes, at: int, fmt: str, value) -> bytes:
+    """``raw`` with the field at ``at`` set to ``value`` and its SHA-256 recomputed."""
+    data = bytearray(raw)
+    struct.pack_into(fmt, data, at, value)
+    data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
+    return bytes(data)
+
+
+def test_native_fmu_carries_one_3d_table_and_python_rebuilds_it_bit_for_bit(native3d, python3d):
+    """The native FMU's only copy of the table is resources/mesh_table_3d.bin; rebuilt from it,
+    the table is the pythonfmu FMU's .npz table array for array, bit for bit, with the build's
+    content hash. Its size is the one the layout states, counted here."""
+    with zipfile.ZipFile(native3d) as z:
+        names = set(z.namelist())
+        raw = z.read("resources/mesh_table_3d.bin")
+        info = json.loads(z.read("resources/gearpair3d_build.json"))
+    assert not [n for n in names if n.endswith(".npz")], sorted(names)
+    assert info["table_file"] == "mesh_table_3d.bin"
+    back = table_file.table_from_native_bytes_3d(raw, expected_hash=info["table_hash"])
+    with zipfile.ZipFile(python3d) as z, z.open("resources/mesh_table_3d.npz") as fh:
+        ref_path = Path(python3d).with_suffix(".table.npz")
+        ref_path.write_bytes(fh.read())
+    ref = load_table_3d(ref_path, info["table_hash"])
+    for name in ("phase", "mu", *d3.table3d.GRID_ARRAYS):
+        a, b = getattr(back, name), getattr(ref, name)
+        assert a.shape == b.shape and a.tobytes() == b.tobytes(), name
+    assert (back.scalars, back.gear, back.options) == (ref.scalars, ref.gear, ref.options)
+    n_phase, n_mu, header_len = struct.unpack_from("<III", raw, 8)
+    assert raw[:8] == b"GMTAB3D2" and (n_phase, n_mu) == (ref.phase.size, ref.mu.size)
+    assert len(raw) == 20 + 8 * (7 + n_phase + n_mu + 7 * n_mu * n_phase) + header_len + 32
+
+
+def test_damaged_or_foreign_3d_tables_are_refused_by_both_readers(native3d, tmp_path):
+    """The Python reader refuses every damaged or forged file with a ValueError naming what is
+    wrong; the C unit refuses them at fmi2Instantiate (NULL, with a logged reason), never
+    reading past the file."""
+    with zipfile.ZipFile(native3d) as z:
+        raw = z.read("resources/mesh_table_3d.bin")
+    flipped = bytearray(raw)
+    flipped[len(raw) // 2] ^= 0x10
+    at = table_file.NATIVE_SCALARS_OFFSET
+    python_cases = [
+        (raw[:-1], "expected"),                                       # truncated
+        (raw + b"\0", "expected"),                                   # one byte appended
+        (bytes(flipped), "does not match its SHA-256"),              # a byte changed, the seal not
+        (b"GMTAB3D1" + raw[8:], "not a gearmodel native 3-D mesh table"),   # the former layout
+        (_resealed(raw, 8, "<I", 1), "outside the format's ranges"),            # one phase
+        (_resealed(raw, 16, "<I", table_file.MAX_HEADER + 1), "outside the format's ranges"),
+        (_resealed(raw, 16, "<I", 3), "expected"),                    # another header length
+        (_resealed(raw, at, "<d", 32.0), r"binary scalars \['z1'\]"),   # not the header's z1
+        (_resealed(raw, at + 8 * 9, "<d", 1.0), "corrupt: content hash"),   # an array value
+    ]
+    for data, message in python_cases:
+        with pytest.raises(ValueError, match=message):
+            table_file.table_from_native_bytes_3d(data)
+    with pytest.raises(ValueError, match="expected 0123456789ab"):
+        table_file.table_from_native_bytes_3d(raw, expected_hash="0123456789ab" + "0" * 52)
+
+    md = read_model_description(str(native3d))
+    unzip = Path(extract(str(native3d), unzipdir=str(tmp_path / "unzip")))
+    table_path = unzip / "resources" / "mesh_table_3d.bin"
+    c_cases = [(raw[:-1], "expected"), (bytes(flipped), "SHA-256 this FMU was built with"),
+               (b"GMTAB3D1" + raw[8:], "not a gearmodel 3-D mesh table"),
+               (_resealed(raw, 16, "<I", (1 << 20) + 1), "a header of 1048577 bytes"),
+               (_resealed(raw, 16, "<I", 3), "expected")]
+    for data, message in c_cases:
+        table_path.write_bytes(data)
+        messages = []
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(unzip), modelIdentifier="HelicalGearPair3D",
+                        instanceName="damaged")
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(lambda env, n, st, cat, msg: messages.append(msg.decode()))
+        cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+        with pytest.raises(Exception, match="instantiate"):
+            fmu.instantiate(callbacks=cb, loggingOn=True)
+        assert any(message in m for m in messages), (message, messages)
+        fmu.freeLibrary()
 
 
 # ---------------------------------------------------------------------------- numbers

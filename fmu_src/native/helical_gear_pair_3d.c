@@ -51,13 +51,15 @@ enum { X1 = 0, Y1, Z1, PX1, PY1, TH1, X2, Y2, Z2, PX2, PY2, TH2 };
 /* Rows multiplying x_n in one product (phi, then the two stages' C phi_s), column-major. */
 enum { R_PHI = 0, R_S2 = NX, R_S3 = NX + NOBS, NSX = NX + 2 * NOBS, NSX_PAD = 40 };
 #define N_CACHE 4
-#define TABLE_MAGIC "GMTAB3D1"
+#define TABLE_MAGIC "GMTAB3D2"
 #define TABLE_FILE "mesh_table_3d.bin"
 #define N_SCALARS 7
 #define N_GRID 7
 #define MAX_PHASE 65536
 #define MAX_MU 1024
 #define MAX_GRID 4000000u
+#define MAX_HEADER_LEN (1ul << 20)   /* the JSON header the Python reader needs (not read here) */
+#define SCALARS_AT 20                /* magic, n_phase, n_mu, header_len */
 #define PI 3.14159265358979323846
 /* gearmodel.dynamics3d.MAX_SUBSTEPS: both backends refuse the same steps. */
 #define MAX_SUBSTEPS_3D 200000L
@@ -126,8 +128,8 @@ static int read_table_file(const char *path, const ModelAllocator *al, unsigned 
         return unit_fail(msg, len, "cannot read the size of %s", path);
     }
     /* Bounded before allocating: the largest table the format allows. */
-    if ((unsigned long)n > 16ul + 8ul * (N_SCALARS + MAX_PHASE + MAX_MU + (unsigned long)N_GRID * MAX_GRID)
-                           + SHA256_DIGEST) {
+    if ((unsigned long)n > SCALARS_AT + 8ul * (N_SCALARS + MAX_PHASE + MAX_MU + (unsigned long)N_GRID * MAX_GRID)
+                           + MAX_HEADER_LEN + SHA256_DIGEST) {
         fclose(f);
         return unit_fail(msg, len, "%s is too large (%ld bytes) to be a 3-D mesh table", path, n);
     }
@@ -150,22 +152,26 @@ static int read_table_file(const char *path, const ModelAllocator *al, unsigned 
 static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, size_t len) {
     unsigned char digest[SHA256_DIGEST];
     char hex[2 * SHA256_DIGEST + 1];
-    size_t np, nm, expected, i, grid, total;
+    size_t np, nm, header_len, expected, i, grid, total;
     double sc[N_SCALARS];
     uint16_t one = 1;
     int g;
     if (*(const unsigned char *)&one != 1)
         return unit_fail(msg, len, "the mesh table format is little-endian; this host is not");
-    if (size < 16 + SHA256_DIGEST || memcmp(d, TABLE_MAGIC, 8) != 0)
+    if (size < SCALARS_AT + SHA256_DIGEST || memcmp(d, TABLE_MAGIC, 8) != 0)
         return unit_fail(msg, len, "%s is not a gearmodel 3-D mesh table (format %s)", TABLE_FILE, TABLE_MAGIC);
     np = le32(d + 8);
     nm = le32(d + 12);
+    header_len = le32(d + 16);
     if (np < 2 || np > MAX_PHASE || nm < 1 || nm > MAX_MU || np * nm > MAX_GRID)
         return unit_fail(msg, len, "%s has %lu phases and %lu friction coefficients; allowed: 2..%d and 1..%d",
                          TABLE_FILE, (unsigned long)np, (unsigned long)nm, MAX_PHASE, MAX_MU);
+    if (header_len > MAX_HEADER_LEN)
+        return unit_fail(msg, len, "%s has a header of %lu bytes; allowed: at most %lu", TABLE_FILE,
+                         (unsigned long)header_len, MAX_HEADER_LEN);
     grid = np * nm;
     total = np + nm + N_GRID * grid;
-    expected = 16 + 8 * (N_SCALARS + total) + SHA256_DIGEST;
+    expected = SCALARS_AT + 8 * (N_SCALARS + total) + header_len + SHA256_DIGEST;
     if (size != expected)
         return unit_fail(msg, len, "%s has %lu bytes, expected %lu (truncated or damaged)", TABLE_FILE,
                          (unsigned long)size, (unsigned long)expected);
@@ -174,14 +180,14 @@ static int load_table(Model *m, const unsigned char *d, size_t size, char *msg, 
     if (memcmp(digest, d + size - SHA256_DIGEST, SHA256_DIGEST) != 0 || strcmp(hex, fmu_resource_sha256) != 0)
         return unit_fail(msg, len, "%s does not match the SHA-256 this FMU was built with (damaged or replaced)",
                          TABLE_FILE);
-    memcpy(sc, d + 16, sizeof sc);
+    memcpy(sc, d + SCALARS_AT, sizeof sc);
     m->n_phase = (int)np;
     m->n_mu = (int)nm;
     m->z1 = sc[0]; m->rb1 = sc[1]; m->rb2 = sc[2]; m->beta_b = sc[3]; m->path_length = sc[4];
     m->torque_nominal = sc[5]; m->face_width = sc[6];
     m->phase = (double *)m->alloc.calloc_fn(total, sizeof(double));
     if (m->phase == NULL) return unit_fail(msg, len, "out of memory for the mesh table");
-    memcpy(m->phase, d + 16 + sizeof sc, total * sizeof(double));
+    memcpy(m->phase, d + SCALARS_AT + sizeof sc, total * sizeof(double));
     m->mu = m->phase + np;
     for (g = 0; g < N_GRID; g++) m->grid[g] = m->mu + nm + (size_t)g * grid;
     for (i = 0; i < total; i++)

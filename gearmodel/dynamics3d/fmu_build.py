@@ -11,7 +11,8 @@ internal step limit ``h_max`` of :func:`gearmodel.dynamics3d.prepare`, T2 the me
 quasi-static load torque) into start values, and packages
 
 * native: ``fmu_src/native/helical_gear_pair_3d.c`` over the shared glue
-  (:func:`gearmodel.fmu_native.package_fmu`), the table as ``mesh_table_3d.bin``;
+  (:func:`gearmodel.fmu_native.package_fmu`), the table as ``mesh_table_3d.bin`` alone (its
+  only copy, :func:`gearmodel.dynamics3d.table_file.table_from_native_bytes_3d` rebuilds it);
 * pythonfmu: ``fmu_src/helical_gear_pair_3d.py`` over ``slave_base.py`` with the runtime
   modules of both models (:data:`RUNTIME_MODULES_3D`) bundled as ``gearmodel_rt_<hash>``
   (the isolation scheme of :mod:`gearmodel.fmu_build`), the table as ``mesh_table_3d.npz``.
@@ -202,18 +203,12 @@ def build_native_3d(config=None, out_dir="dist", cache_dir=None, table=None, cc=
     table_sha = hashlib.sha256(data[:-32]).hexdigest()
     starts = {**parameters, **inputs}
     guid = fn.guid_of("native", MODEL_NAME, fn.source_hash(MODEL_NAME), table_sha, starts, limits, experiment)
-    with tempfile.TemporaryDirectory(prefix="gearpair3d_native_") as tmp:
-        npz = Path(tmp) / TABLE_FILE
-        save_table_3d(table, npz)
-        npz_bytes = npz.read_bytes()
     info = {"model_name": MODEL_NAME, "backend": "native", "version": gearmodel.__version__, "guid": guid,
-            "table_file": TABLE_FILE, "table_hash": table_hash(table), "native_table_file": NATIVE_TABLE_FILE,
-            "native_table_sha256": table_sha, "gear": gear.to_dict(), "table_options": table.options,
+            "table_file": NATIVE_TABLE_FILE, "table_hash": table_hash(table), "native_table_sha256": table_sha, "gear": gear.to_dict(), "table_options": table.options,
             "parameters": parameters, "inputs": inputs, "torque_limit": limits}
     return fn.package_fmu(
         HELICAL_GEAR_PAIR_3D, starts, guid, gear_description_3d(gear), gearmodel.__version__, out_dir,
-        resources={NATIVE_TABLE_FILE: data, TABLE_FILE: npz_bytes,
-                   BUILD_INFO_FILE: json.dumps(info, indent=1, sort_keys=True).encode()},
+        resources={NATIVE_TABLE_FILE: data, BUILD_INFO_FILE: json.dumps(info, indent=1, sort_keys=True).encode()},
         resource_sha256=table_sha, ranges={k: (-v, v, False, False) for k, v in limits.items()},
         experiment={"startTime": experiment["start_time"], "stopTime": experiment["stop_time"],
                     "stepSize": experiment["step_size"]}, cc=cc)

@@ -6,11 +6,13 @@ arrays' little-endian float64 bytes with their names and shapes, the scheme of
 :mod:`gearmodel.mesh_table`. A file is read only if its stored hash matches its content
 (and, when given, the expected hash of the build).
 
-Native layout (``mesh_table_3d.bin``, read by fmu_src/native/helical_gear_pair_3d.c with
-bounds checks): b"GMTAB3D1", u32 n_phase, u32 n_mu, f64 scalars (:data:`NATIVE_SCALARS`),
-f64 phase[n_phase], f64 mu[n_mu], f64 (n_mu, n_phase) arrays in the order of
-:data:`gearmodel.dynamics3d.table3d.GRID_ARRAYS`, then the SHA-256 of all preceding bytes
-(also compiled into the FMU's binary).
+Native layout (``mesh_table_3d.bin``, the native FMU's only copy of the table: read by
+fmu_src/native/helical_gear_pair_3d.c with bounds checks, and by :func:`table_from_native_bytes_3d`,
+which rebuilds the table bit for bit): b"GMTAB3D2", u32 n_phase, u32 n_mu, u32 header_len,
+f64 scalars (:data:`NATIVE_SCALARS`), f64 phase[n_phase], f64 mu[n_mu], f64 (n_mu, n_phase)
+arrays in the order of :data:`gearmodel.dynamics3d.table3d.GRID_ARRAYS`, the table's JSON header
+with its content hash (UTF-8, header_len bytes; not read by the C code), then the SHA-256 of all
+preceding bytes (also compiled into the FMU's binary).
 """
 from __future__ import annotations
 
@@ -25,7 +27,11 @@ import numpy as np
 from ..mesh_table import content_hash_of, verify_content_hash, write_npz_atomic
 from .table3d import GRID_ARRAYS, MeshTable3D
 
-NATIVE_MAGIC = b"GMTAB3D1"
+NATIVE_MAGIC = b"GMTAB3D2"
+#: Bytes before the scalars (magic and three u32), and the largest JSON header the format allows.
+NATIVE_SCALARS_OFFSET = 20
+MAX_HEADER = 1 << 20
+_DIGEST = 32
 #: The scalars the native unit reads, in this order.
 NATIVE_SCALARS = ("z1", "base_radius1", "base_radius2", "base_helix_angle", "path_length", "torque_nominal",
                   "face_width")
@@ -79,10 +85,75 @@ def load_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
 
 def native_table_bytes_3d(table: MeshTable3D) -> bytes:
     """``table`` in the native layout (module docstring), its SHA-256 appended."""
+    header = _header(table)
+    header["content_hash"] = content_hash_of(header, _arrays(table))
+    meta = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
+    if len(meta) > MAX_HEADER:
+        raise ValueError(f"the 3-D table's JSON header has {len(meta)} bytes; the format allows at most {MAX_HEADER}")
     sc = table.scalars
-    body = [NATIVE_MAGIC, struct.pack("<II", table.phase.size, table.mu.size),
+    body = [NATIVE_MAGIC, struct.pack("<III", table.phase.size, table.mu.size, len(meta)),
             struct.pack(f"<{len(NATIVE_SCALARS)}d", *(float(sc[k]) for k in NATIVE_SCALARS))]
     for a in (table.phase, table.mu, *(getattr(table, n) for n in GRID_ARRAYS)):
         body.append(np.ascontiguousarray(a, dtype="<f8").tobytes())
+    body.append(meta)
     data = b"".join(body)
     return data + hashlib.sha256(data).digest()
+
+
+def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
+                               expected_hash: str | None = None) -> MeshTable3D:
+    """Rebuild the :class:`MeshTable3D` from a native table file's bytes (bit for bit the
+    written one); ``ValueError`` for another format, a wrong size, a SHA-256 mismatch
+    (damaged), a content hash that differs from the header's or from ``expected_hash``, or
+    binary scalars that are not the header's."""
+    raw = bytes(raw)
+    if len(raw) < NATIVE_SCALARS_OFFSET + _DIGEST or raw[:8] != NATIVE_MAGIC:
+        raise ValueError(f"3-D mesh table {source!r} is not a gearmodel native 3-D mesh table "
+                         f"(format {NATIVE_MAGIC.decode()})")
+    n_phase, n_mu, header_len = struct.unpack_from("<III", raw, 8)
+    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024 and n_phase * n_mu <= 4_000_000) or header_len > MAX_HEADER:
+        raise ValueError(f"3-D mesh table {source!r}: n_phase={n_phase}, n_mu={n_mu}, header_len={header_len} are "
+                         "outside the format's ranges (2..65536, 1..1024, at most 4e6 grid points, a header of at "
+                         f"most {MAX_HEADER} bytes)")
+    grid = n_mu * n_phase
+    at = NATIVE_SCALARS_OFFSET + 8 * len(NATIVE_SCALARS)
+    size = at + 8 * (n_phase + n_mu + len(GRID_ARRAYS) * grid) + header_len + _DIGEST
+    if len(raw) != size:
+        raise ValueError(f"3-D mesh table {source!r} has {len(raw)} bytes, expected {size} (truncated or damaged)")
+    if hashlib.sha256(raw[:-_DIGEST]).digest() != raw[-_DIGEST:]:
+        raise ValueError(f"3-D mesh table {source!r} does not match its SHA-256 (damaged)")
+
+    def take(count):
+        nonlocal at
+        a = np.frombuffer(raw, dtype="<f8", count=count, offset=at).astype(float)
+        at += 8 * count
+        return a
+
+    data = {"phase": take(n_phase), "mu": take(n_mu)}
+    data.update({name: take(grid).reshape(n_mu, n_phase) for name in GRID_ARRAYS})
+    try:
+        header = json.loads(raw[at:at + header_len].decode())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ValueError(f"3-D mesh table {source!r} has a corrupt header: {exc}") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT or not isinstance(header.get("scalars"), dict):
+        raise ValueError(f"3-D mesh table {source!r} has a corrupt header: not a {FORMAT} header")
+    stored = header.pop("content_hash", None)
+    verify_content_hash(header, data, stored, expected_hash, f"3-D mesh table {source!r}")
+    table = MeshTable3D(scalars=header["scalars"], gear=header["gear"], options=header["options"], **data)
+    # the C reader's scalars are the table's (the content hash covers the header's)
+    binary = struct.unpack_from(f"<{len(NATIVE_SCALARS)}d", raw, NATIVE_SCALARS_OFFSET)
+    bad = [k for k, v in zip(NATIVE_SCALARS, binary) if v != float(table.scalars[k])]
+    if bad:
+        raise ValueError(f"3-D mesh table {source!r}: the binary scalars {bad} differ from the table's")
+    return table
+
+
+def load_native_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
+    """:func:`table_from_native_bytes_3d` of the file ``path``; ``ValueError`` if it cannot be read."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:
+            raw = fh.read()
+    except OSError as exc:
+        raise ValueError(f"3-D mesh table {path!r} cannot be read: {exc}") from None
+    return table_from_native_bytes_3d(raw, path, expected_hash)
