@@ -40,10 +40,12 @@ thread that waits by spinning (``utility::thread_pool``), which for FMUs whose s
 microseconds costs more than the steps (the three-FMU drivetrain: 55-80 us per communication
 step across cores, 25-31 us with the workers on one core, 12-15 us without workers). The
 coupling is the same Jacobi step, so the results are bit for bit those of :func:`run_libcosim`
-on the assembly's archive (which runs libcosim's default pool). Both record with libcosim's
+on the assembly's archive, and those of libcosim's default pool. Both record with libcosim's
 time-series observer over one ``simulate_until`` call (:func:`libcosim_run`).
 
-:func:`run_libcosim`, whose execution has libcosim's worker threads, runs inside
+:func:`run_libcosim` runs an archive by its own algorithm when that has the step asked for (the
+archives of :func:`write_ssp` carry the same annotation, no worker threads); at another step
+libcosim's default algorithm has worker threads, and the run is inside
 :func:`libcosim_on_one_core` (unless ``one_core=False``): it confines them to the calling
 thread's core, where their spinning hand-off costs least.
 """
@@ -54,7 +56,7 @@ import math
 import os
 import zipfile
 from pathlib import Path
-from xml.etree.ElementTree import Element, SubElement, tostring
+from xml.etree.ElementTree import Element, ParseError, SubElement, fromstring, tostring
 
 import numpy as np
 
@@ -186,25 +188,68 @@ def run_fmpy(ssp, stop_time: float, step: float) -> np.ndarray:
     return structured_result(["time"] + names, rows)
 
 
+def archive_fixed_step(ssp) -> tuple | None:
+    """``(base step in ns, worker threads)`` of the libcosim algorithm an SSP archive (or its
+    unpacked folder) names in its OSP annotation (``osp:FixedStepAlgorithm``, as
+    :func:`write_ssp` writes it), with the seconds truncated to whole nanoseconds as libcosim
+    reads them; None if it names none (or the annotation cannot be read)."""
+    path = Path(ssp)
+    try:
+        if path.is_dir():
+            ssd = (path / "SystemStructure.ssd").read_bytes()
+        else:
+            with zipfile.ZipFile(path) as z:
+                ssd = z.read("SystemStructure.ssd")
+        root = fromstring(ssd)
+    except (OSError, KeyError, zipfile.BadZipFile, ParseError):
+        return None
+    for algorithm in root.iter(f"{{{OSP_NS}}}FixedStepAlgorithm"):
+        try:
+            seconds = float(algorithm.get("baseStepSize", ""))
+            workers = int(algorithm.get("numWorkerThreads", "-1"))
+        except ValueError:
+            return None
+        return (int(seconds * 1e9), workers) if math.isfinite(seconds) and seconds > 0 else None
+    return None
+
+
+def libcosim_ssp_execution(ssp, h_ns: int):
+    """``(execution, worker_free)``: libcosimpy's ``CosimExecution`` of an SSP archive with the
+    fixed step ``h_ns`` ns. If the archive's own algorithm (:func:`archive_fixed_step`) has this
+    step, libcosim is left to take it (its annotation's worker threads: none in the archives of
+    :func:`write_ssp`, ``worker_free``); otherwise the step is passed explicitly and libcosim
+    runs its default worker pool. RuntimeError with libcosim's reason if it cannot load it."""
+    from libcosimpy.CosimExecution import CosimExecution
+
+    own = archive_fixed_step(ssp)
+    path = str(Path(ssp).resolve())
+    try:
+        if own is not None and own[0] == h_ns:
+            return CosimExecution.from_ssp_file(path), own[1] == 0
+        return CosimExecution.from_ssp_file(path, step_size=h_ns), False
+    except AssertionError:
+        raise RuntimeError(f"libcosim could not load {ssp}: {_libcosim_error()}") from None
+
+
 def run_libcosim(ssp, stop_time: float, step: float, record=None, one_core: bool = True) -> np.ndarray:
     """Run the archive with libcosim (libcosimpy ``CosimExecution.from_ssp_file``) with the
-    fixed step ``step`` [s] (rounded to integer nanoseconds).
+    fixed step ``step`` [s] (rounded to integer nanoseconds): by the archive's own algorithm
+    when it has this step (the archives of :func:`write_ssp`: no worker threads), else by
+    libcosim's default one (:func:`libcosim_ssp_execution`).
 
     Returns a structured array with ``time`` t_1 ... t_N and a column per recorded output
     ``'component.variable'`` (default: every Real output of every component), recorded by a
     time-series observer over one ``simulate_until`` call (:func:`libcosim_run`). ``one_core``:
-    :func:`libcosim_on_one_core` (pass False for runs in parallel).
+    an execution with worker threads runs in :func:`libcosim_on_one_core` (pass False for runs
+    in parallel).
     """
-    from libcosimpy.CosimExecution import CosimExecution
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
-    with libcosim_on_one_core(one_core):
-        try:
-            execution = CosimExecution.from_ssp_file(str(Path(ssp).resolve()), step_size=h_ns)
-        except AssertionError as exc:
-            raise RuntimeError(f"libcosim could not load {ssp}: {exc}") from None
+    own = archive_fixed_step(ssp)
+    with libcosim_on_one_core(one_core and not (own is not None and own == (h_ns, 0))):
+        execution, _ = libcosim_ssp_execution(ssp, h_ns)
         return _run_ssp_execution(execution, n, h_ns, record)
 
 

@@ -544,8 +544,9 @@ def test_gear_carrying_its_shafts_runs_from_its_ssp_archive(in_gear, fmus):
     by_cosim = ssp.run_libcosim(archive, T_RUN, H_IN_GEAR)
     for n in in_gear["libcosim"].dtype.names:
         np.testing.assert_array_equal(by_cosim[n], in_gear["libcosim"][n], err_msg=n)
-    # the archive also carries libcosim's own algorithm (OSP annotation: the base step, read by
-    # libcosim to whole ns by truncation, and no worker threads); run by it: the same bits
+    # the archive carries libcosim's own algorithm (OSP annotation: the base step, read by
+    # libcosim to whole ns by truncation, and no worker threads), which run_libcosim takes at
+    # that step; libcosim's default algorithm (worker pool, the step passed) gives the same bits
     import re
     import zipfile
 
@@ -553,11 +554,13 @@ def test_gear_carrying_its_shafts_runs_from_its_ssp_archive(in_gear, fmus):
 
     ssd = zipfile.ZipFile(archive).read("SystemStructure.ssd").decode()
     step = re.search(r'<osp:FixedStepAlgorithm baseStepSize="([^"]+)" numWorkerThreads="0"', ssd)
-    assert step and int(float(step.group(1)) * 1e9) == round(H_IN_GEAR * 1e9)
     n, h_ns = ssp.libcosim_steps(T_RUN, H_IN_GEAR)
-    own = ssp._run_ssp_execution(CosimExecution.from_ssp_file(str(archive)), n, h_ns, None)
+    assert step and int(float(step.group(1)) * 1e9) == h_ns and ssp.archive_fixed_step(archive) == (h_ns, 0)
+    assert ssp.libcosim_ssp_execution(archive, h_ns)[1] is True
+    assert ssp.libcosim_ssp_execution(archive, 2 * h_ns)[1] is False
+    pool = ssp._run_ssp_execution(CosimExecution.from_ssp_file(str(archive), step_size=h_ns), n, h_ns, None)
     for n in in_gear["libcosim"].dtype.names:
-        np.testing.assert_array_equal(own[n], in_gear["libcosim"][n], err_msg=n)
+        np.testing.assert_array_equal(pool[n], in_gear["libcosim"][n], err_msg=n)
     by_fmpy = ssp.run_fmpy(archive, T_RUN, H_IN_GEAR)
     zero = dt.simulate(asm, T_RUN, H_IN_GEAR, initial_inputs="zero")
     for n in _common(zero, by_fmpy):
@@ -818,3 +821,35 @@ def test_gear_info_confines_the_table_file_to_resources(fmus, tmp_path):
         with pytest.raises(ValueError, match="is not a plain file name inside resources/"):
             dt.gear_info(dst)
     assert dt.gear_info(src).ratio > 1
+
+
+def test_archive_fixed_step_reads_libcosims_annotation_and_nothing_else(tmp_path):
+    """The step libcosim reads from an OSP annotation (seconds truncated to whole ns, as
+    write_ssp writes them half a nanosecond above), and None for what names no algorithm:
+    a file that is not an archive, an archive without SystemStructure.ssd, an SSD without the
+    annotation, or with a base step that is not a positive number."""
+    import zipfile
+
+    def archive(name, ssd):
+        path = tmp_path / name
+        with zipfile.ZipFile(path, "w") as z:
+            if ssd is not None:
+                z.writestr("SystemStructure.ssd", ssd)
+        return path
+
+    def ssd(step):
+        return ('<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
+                f'xmlns:osp="{ssp.OSP_NS}"><osp:FixedStepAlgorithm baseStepSize="{step}" numWorkerThreads="0"/>'
+                '</ssd:SystemStructureDescription>')
+
+    assert ssp.archive_fixed_step(archive("a.ssp", ssd(repr(1000000.5e-9)))) == (1000000, 0)
+    folder = tmp_path / "unpacked"
+    folder.mkdir()
+    (folder / "SystemStructure.ssd").write_text(ssd("2.5e-4"))
+    assert ssp.archive_fixed_step(folder) == (250000, 0)
+    (tmp_path / "not.ssp").write_bytes(b"not a zip archive")
+    for path in (tmp_path / "not.ssp", tmp_path / "missing.ssp", archive("empty.ssp", None),
+                 archive("plain.ssp", "<ssd:SystemStructureDescription xmlns:ssd=\"x\"/>"),
+                 archive("broken.ssp", "<unclosed"), archive("nan.ssp", ssd("nan")),
+                 archive("negative.ssp", ssd("-1e-3")), archive("text.ssp", ssd("fast"))):
+        assert ssp.archive_fixed_step(path) is None, path.name
