@@ -19,14 +19,13 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
+from bench_common import fmpy_loop  # noqa: E402
 from gearmodel.dynamics3d.fmu_build import build_native_3d, build_pythonfmu_3d  # noqa: E402
 from gearmodel.fmu_native import find_compiler  # noqa: E402
 
@@ -37,24 +36,10 @@ SIM_NATIVE, SIM_PYTHON = 2.0, 0.1
 
 
 def run(path: Path, unzip: str, sim: float) -> float:
-    """Wall time [s] of ``sim`` simulated seconds at STEP."""
+    """Wall time [s] of ``sim`` simulated seconds at STEP (reading F_mesh, F_bearing_y1, x1)."""
     md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                    instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
     vr = [v.valueReference for v in md.modelVariables if v.name in ("F_mesh", "F_bearing_y1", "x1")]
-    n = int(round(sim / STEP))
-    t0 = time.perf_counter()
-    for k in range(n):
-        fmu.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
-        fmu.getReal(vr)
-    wall = time.perf_counter() - t0
-    fmu.terminate()
-    fmu.freeInstance()
-    return wall
+    return fmpy_loop(md, unzip, int(round(sim / STEP)), STEP, vr)
 
 
 def compile_host(out_dir: Path) -> Path | None:

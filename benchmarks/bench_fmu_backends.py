@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -38,27 +37,10 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
+from bench_common import fmpy_loop, interleaved_medians  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 from gearmodel.fmu_native import find_compiler  # noqa: E402
-
-
-def fmpy_loop(path, md, unzip, n, h):
-    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="HelicalGearPair", instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    t0 = time.perf_counter()   # the stepping loop only (instantiation reads and checks the table)
-    for k in range(n):
-        fmu.doStep(currentCommunicationPoint=k * h, communicationStepSize=h)
-        fmu.getReal(outputs)
-    wall = time.perf_counter() - t0
-    fmu.terminate()
-    fmu.freeInstance()
-    return wall
 
 
 def libcosim_run(path, n, h):
@@ -117,7 +99,7 @@ def main(argv=None) -> int:
         for b, path in fmus.items():
             md = read_model_description(str(path))
             unzip = extract(str(path), unzipdir=str(tmp / f"unzip_{b}"))
-            cases[(b, "FMU2Slave loop")] = lambda p=path, m=md, u=unzip: fmpy_loop(p, m, u, n, args.step)
+            cases[(b, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u, n, args.step)
             cases[(b, "simulate_fmu")] = lambda p=path: simulate_fmu(str(p), stop_time=args.stop_time,
                                                                      output_interval=args.step)
             try:
@@ -132,12 +114,8 @@ def main(argv=None) -> int:
             subprocess.run([*cc.split(), "-std=c99", "-O2", str(host_src), "-o", str(exe), "-ldl", "-lm"], check=True)
             unzip = tmp / "unzip_native"
             cases[("native", "C host")] = lambda: c_host(exe, unzip)
-        times = {k: [] for k in cases}
-        for _ in range(args.rounds):
-            for key, fn in cases.items():
-                times[key].append(timed(fn))
+        med = interleaved_medians(cases, args.rounds, timed)
         shutil.rmtree(tmp / "cache", ignore_errors=True)
-    med = {k: statistics.median(v) for k, v in times.items()}
     print(f"HelicalGearPair FMU, paper case: {args.stop_time:g} s at a communication step of {args.step:g} s, "
           f"median of {args.rounds} interleaved rounds")
     print(f"{'backend':<10} {'host':<20} {'wall [s]':>10} {'real-time factor':>17}")

@@ -26,19 +26,17 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import statistics
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
+from bench_common import fmpy_loop, interleaved_medians  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 from gearmodel.fmu_native import find_compiler  # noqa: E402
 
@@ -65,29 +63,12 @@ def build_base(rev: str, tmp: Path) -> Path:
     return Path(out.strip().splitlines()[-1])
 
 
-def c_host(exe: Path, unzip: str) -> tuple[float, tuple[str, ...]]:
-    """tests/native/host.c: the wall time of its stepping loop, and its final outputs' digits."""
+def c_host(exe: Path, unzip: str, finals: dict, name: str) -> float:
+    """tests/native/host.c: the wall time of its stepping loop; its final outputs' digits
+    into ``finals[name]``."""
     out = subprocess.run([str(exe), unzip], capture_output=True, text=True, check=True).stdout
-    values = tuple(re.findall(r"^(?:theta1|omega1|F_mesh) = (\S+)$", out, re.M))
-    return float(json.loads(out.strip().splitlines()[-1])["wall_s"]), values
-
-
-def fmpy_loop(md, unzip: str) -> float:
-    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier="HelicalGearPair", instanceName="bench")
-    fmu.instantiate()
-    fmu.setupExperiment(startTime=0.0)
-    fmu.enterInitializationMode()
-    fmu.exitInitializationMode()
-    n = int(round(STOP_TIME / STEP))
-    t0 = time.perf_counter()
-    for k in range(n):
-        fmu.doStep(currentCommunicationPoint=k * STEP, communicationStepSize=STEP)
-        fmu.getReal(outputs)
-    wall = time.perf_counter() - t0
-    fmu.terminate()
-    fmu.freeInstance()
-    return wall
+    finals[name] = tuple(re.findall(r"^(?:theta1|omega1|F_mesh) = (\S+)$", out, re.M))
+    return float(json.loads(out.strip().splitlines()[-1])["wall_s"])
 
 
 def main(argv=None) -> int:
@@ -112,19 +93,12 @@ def main(argv=None) -> int:
         for i, (name, path) in enumerate(fmus.items()):
             unzip = extract(str(path), unzipdir=str(tmp / f"unzip{i}"))
             md = read_model_description(str(path))
-            cases[(name, "C host")] = lambda u=unzip: c_host(exe, u)
-            cases[(name, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u)
-        times = {k: [] for k in cases}
-        for _ in range(args.rounds):
-            for key, fn in cases.items():
-                result = fn()
-                if isinstance(result, tuple):
-                    result, finals[key[0]] = result
-                times[key].append(result)
+            cases[(name, "C host")] = lambda u=unzip, n=name: c_host(exe, u, finals, n)
+            cases[(name, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u, int(round(STOP_TIME / STEP)), STEP)
+        med = interleaved_medians(cases, args.rounds)
     if len(set(finals.values())) != 1:
         print(f"bench_native_stepper: the FMUs' final outputs differ: {finals}", file=sys.stderr)
         return 1
-    med = {k: statistics.median(v) for k, v in times.items()}
     print(f"native HelicalGearPair FMU, paper case: {STOP_TIME:g} s at {STEP:g} s, median of {args.rounds} "
           f"interleaved rounds; final theta1, omega1, F_mesh identical: {', '.join(next(iter(finals.values())))}")
     print(f"{'FMU':<20} {'host':<16} {'wall [ms]':>10} {'real-time factor':>17}")

@@ -368,13 +368,18 @@ def load_table(path, expected_hash: str | None = None) -> MeshTable:
     (hash mismatch), of another format version, or whose hash differs from
     ``expected_hash``.
     """
+    path, raw = read_table_file(path, "mesh table")
+    return table_from_bytes(raw, source=path, expected_hash=expected_hash)
+
+
+def read_table_file(path, what: str) -> tuple:
+    """``(path as str, its bytes)``; ValueError naming ``what`` and the path if it cannot be read."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as fh:
-            raw = fh.read()
+            return path, fh.read()
     except OSError as exc:
-        raise ValueError(f"mesh table {path!r} cannot be read: {exc}") from None
-    return table_from_bytes(raw, source=path, expected_hash=expected_hash)
+        raise ValueError(f"{what} {path!r} cannot be read: {exc}") from None
 
 
 def table_from_bytes(raw: bytes, source: str = "<bytes>", expected_hash: str | None = None) -> MeshTable:

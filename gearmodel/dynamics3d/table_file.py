@@ -24,7 +24,7 @@ import struct
 
 import numpy as np
 
-from ..mesh_table import content_hash_of, verify_content_hash, write_npz_atomic
+from ..mesh_table import content_hash_of, read_table_file, verify_content_hash, write_npz_atomic
 from .table3d import GRID_ARRAYS, MeshTable3D
 
 NATIVE_MAGIC = b"GMTAB3D2"
@@ -150,10 +150,5 @@ def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
 
 def load_native_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
     """:func:`table_from_native_bytes_3d` of the file ``path``; ``ValueError`` if it cannot be read."""
-    path = os.fspath(path)
-    try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
-    except OSError as exc:
-        raise ValueError(f"3-D mesh table {path!r} cannot be read: {exc}") from None
+    path, raw = read_table_file(path, "3-D mesh table")
     return table_from_native_bytes_3d(raw, path, expected_hash)
