@@ -11,7 +11,8 @@
   and exits nonzero at the first failed check or at any sanitizer report. The same
   compile uses ``-Wall -Wextra -pedantic``; the FMU's sources must give no warning.
 * ``tests/native/host.c`` is a plain C importer (dlopen, no Python): it runs the paper
-  case for 1 s at 1 ms and reports the real-time factor.
+  case for 1 s at 1 ms and reports the real-time factor. Where MinGW-w64 and Wine are
+  installed it is also built for Windows (LoadLibrary) and runs the FMU's win64 DLL.
 * The FMU's shared library must not import any Python symbol (``nm -D``).
 
 Everything is compiled once per session (the FMUs come from the session fixtures of
@@ -286,6 +287,39 @@ def test_results_do_not_depend_on_the_instruction_set(cc, host, extracted, work)
                   *(src / f for f in source_files(shipped)), "-lm"], timeout=300)
     assert build.returncode == 0 and not WARNING.search(build.stderr), _show(build)
     assert _host_outputs(exe, baseline) == _host_outputs(exe, shipped)
+
+
+def _wine() -> str | None:
+    """Wine's 64-bit loader (Debian installs it outside PATH), or None."""
+    found = shutil.which("wine64") or shutil.which("wine")
+    return found or next((p for p in ("/usr/lib/wine/wine64",) if Path(p).is_file()), None)
+
+
+def test_win64_binary_under_wine_gives_the_linux_binarys_bits(cc, host, extracted, work):
+    """The FMU's win64 DLL (built where MinGW-w64 is installed, from the same sources, baseline
+    x86-64: no clones outside Linux) run by host.c compiled for Windows (LoadLibrary) under
+    Wine gives the same bits after 1 s of the paper case as the Linux binary under the Linux
+    host: the same compiler family without FP contraction, MinGW's C99 stdio (the 12-digit
+    snap of the sub-step, correctly rounded) and Wine's C runtime. On Windows itself the C
+    runtime's cos, sin and atan2 (used once, to prepare the parameters) may differ in the last
+    bit, which the neutrally stable rotation amplifies to ~1e-6 of the outputs' range in 1 s
+    (the numpy-vs-C tolerance of test_fmu_native.py): exact equality is what Wine shows."""
+    mingw, wine = shutil.which("x86_64-w64-mingw32-gcc"), _wine()
+    if mingw is None or wine is None:
+        pytest.skip("needs MinGW-w64 and Wine (apt-get install gcc-mingw-w64-x86-64 wine64)")
+    shipped = extracted["HelicalGearPair"]
+    assert (shipped / "binaries" / "win64" / "HelicalGearPair.dll").is_file(), "MinGW present but no win64 binary"
+    exe = work / "host.exe"
+    build = _run([mingw, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", HOST_C, "-o", exe], timeout=120)
+    assert build.returncode == 0 and not WARNING.search(build.stderr), _show(build)
+    env = {**os.environ, "WINEDEBUG": "-all", "WINEPREFIX": str(work / "wine_prefix")}
+    windows_dir = "Z:" + str(shipped).replace("/", "\\")   # Wine maps / to drive Z:
+    run = _run([wine, exe, windows_dir], timeout=300, env=env)
+    assert run.returncode == 0, f"host.exe under Wine failed:\n{_show(run)}"
+    values = dict(re.findall(r"^(theta1|omega1|F_mesh) = (\S+)\r?$", run.stdout, re.M))
+    exe_linux, proc = host
+    assert proc.returncode == 0, proc.stderr
+    assert values == _host_outputs(exe_linux, shipped)
 
 
 #: The thread stack of test_plain_c_host_on_a_small_thread_stack [KiB]. The host's own frame

@@ -1,29 +1,35 @@
 /* A plain C FMI 2.0 co-simulation host for the native HelicalGearPair FMU: no Python,
- * no FMI library, only dlopen(). It shows that the FMU's binary stands on its own.
+ * no FMI library, only the platform's loader (dlopen, or LoadLibrary on Windows). It shows
+ * that the FMU's binary stands on its own.
  *
  *     host <extracted FMU directory> [model identifier] [--stack-kib N]
  *
- * Loads binaries/linux64/<model identifier>.so (default HelicalGearPair; the outputs read
- * below have the same names in HelicalGearPair3D), resolves the fmi2 functions with dlsym,
- * reads the GUID and the value references of theta1, omega1 and F_mesh from
- * modelDescription.xml (as any importer would, instead of hard-coding them), runs the
- * paper case with the FMU's start values for 1 s at a 1 ms communication step, and
- * prints the final theta1, omega1 and F_mesh. Exit status 0 only if every call
- * returned fmi2OK and the outputs are finite. The last line of stdout is one JSON
- * object with the wall time of the stepping loop and the real-time factor
- * (simulated time / wall-clock time, the project's convention: > 1 is faster than
- * real time).
+ * Loads binaries/linux64/<model identifier>.so (binaries/win64/<model identifier>.dll when
+ * built for Windows; default HelicalGearPair, the outputs read below have the same names in
+ * HelicalGearPair3D), resolves the fmi2 functions, reads the GUID and the value references
+ * of theta1, omega1 and F_mesh from modelDescription.xml (as any importer would, instead of
+ * hard-coding them), runs the paper case with the FMU's start values for 1 s at a 1 ms
+ * communication step, and prints the final theta1, omega1 and F_mesh. Exit status 0 only
+ * if every call returned fmi2OK and the outputs are finite. The last line of stdout is one
+ * JSON object with the wall time of the stepping loop and the real-time factor (simulated
+ * time / wall-clock time, the project's convention: > 1 is faster than real time).
  *
- * --stack-kib N runs all of it on a thread with a stack of N KiB (pthread_attr_setstacksize),
- * as an importer's worker thread with a small stack would: the FMU's calls must fit.
+ * --stack-kib N (POSIX only) runs all of it on a thread with a stack of N KiB
+ * (pthread_attr_setstacksize), as an importer's worker thread with a small stack would: the
+ * FMU's calls must fit.
  *
- * Build: cc -std=c99 -O2 -pthread host.c -ldl -o host */
+ * Build: cc -std=c99 -O2 -pthread host.c -ldl -o host
+ *        x86_64-w64-mingw32-gcc -std=c99 -O2 host.c -o host.exe */
+#if defined(_WIN32)
+#include <windows.h>
+#else
 #define _XOPEN_SOURCE 700   /* POSIX 2008: realpath, clock_gettime */
-
 #include <dlfcn.h>
+#include <pthread.h>
+#endif
+
 #include <limits.h>
 #include <math.h>
-#include <pthread.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -49,7 +55,7 @@ typedef struct {
     const fmi2ComponentEnvironment componentEnvironment;
 } fmi2CallbackFunctions;
 
-typedef const char *(*GetVersion)(void);
+typedef const char *(*GetVersionFn)(void);
 typedef fmi2Component (*Instantiate)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
                                      fmi2Boolean, fmi2Boolean);
 typedef void (*FreeInstance)(fmi2Component);
@@ -67,11 +73,59 @@ static void logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status
     fprintf(stderr, "[%s] %s (status %d): %s\n", category, instance, (int)status, message);
 }
 
+/* The platform's part: the library's place and loader, a monotonic clock, absolute paths. */
+#if defined(_WIN32)
+#define PLATFORM_FOLDER "win64"
+#define LIBRARY_SUFFIX ".dll"
+#ifndef PATH_MAX
+#define PATH_MAX MAX_PATH
+#endif
+typedef HMODULE Library;
+
+static Library open_library(const char *path) { return LoadLibraryA(path); }
+
+static void *library_symbol(Library lib, const char *name) {
+    FARPROC f = GetProcAddress(lib, name);
+    void *p = NULL;
+    if (f != NULL) memcpy(&p, &f, sizeof p);   /* a function's address, copied as bits */
+    return p;
+}
+
+static void close_library(Library lib) { FreeLibrary(lib); }
+
+static void report_load_error(const char *path) {
+    fprintf(stderr, "host: LoadLibrary(%s) failed: error %lu\n", path, (unsigned long)GetLastError());
+}
+
+static double now_s(void) {
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+}
+
+static int absolute_path(const char *path, char *out) { return _fullpath(out, path, PATH_MAX) != NULL; }
+#else
+#define PLATFORM_FOLDER "linux64"
+#define LIBRARY_SUFFIX ".so"
+typedef void *Library;
+
+static Library open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+
+static void *library_symbol(Library lib, const char *name) { return dlsym(lib, name); }
+
+static void close_library(Library lib) { dlclose(lib); }
+
+static void report_load_error(const char *path) { fprintf(stderr, "host: dlopen(%s) failed: %s\n", path, dlerror()); }
+
 static double now_s(void) {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
+
+static int absolute_path(const char *path, char *out) { return realpath(path, out) != NULL; }
+#endif
 
 static char *read_text(const char *path) {
     FILE *f = fopen(path, "rb");
@@ -121,15 +175,15 @@ static long value_reference(const char *xml, const char *name) {
 }
 
 /* file: URI of an absolute path (RFC 8089), percent-encoding all but unreserved
- * characters and '/'. */
+ * characters and '/'; a Windows path C:\dir becomes file:///C:/dir. */
 static void file_uri(const char *path, char *out, size_t len) {
     static const char hex[] = "0123456789ABCDEF";
     size_t j = 0;
-    j += (size_t)snprintf(out, len, "file://");
+    j += (size_t)snprintf(out, len, path[0] == '/' ? "file://" : "file:///");
     for (; *path != '\0' && j + 4 < len; path++) {
-        unsigned char ch = (unsigned char)*path;
+        unsigned char ch = (unsigned char)(*path == '\\' ? '/' : *path);
         if ((ch >= 'a' && ch <= 'z') || (ch >= 'A' && ch <= 'Z') || (ch >= '0' && ch <= '9') || ch == '/'
-            || ch == '-' || ch == '_' || ch == '.' || ch == '~') {
+            || ch == '-' || ch == '_' || ch == '.' || ch == '~' || ch == ':') {
             out[j++] = (char)ch;
         } else {
             out[j++] = '%';
@@ -152,12 +206,12 @@ static int host(int argc, char **argv) {
     fmi2ValueReference vr[3];
     double out[3], t0, wall, rtf;
     char *xml;
-    void *lib;
+    Library lib;
     fmi2Component c;
     fmi2Status st;
     long k, n_steps = (long)(STOP_TIME / STEP + 0.5);
     int i;
-    GetVersion get_version;
+    GetVersionFn get_version;
     Instantiate instantiate;
     FreeInstance free_instance;
     SetupExperiment setup;
@@ -169,7 +223,7 @@ static int host(int argc, char **argv) {
         fprintf(stderr, "usage: %s <extracted FMU directory> [model identifier]\n", argv[0]);
         return 2;
     }
-    if (realpath(argv[1], dir) == NULL) {
+    if (!absolute_path(argv[1], dir)) {
         fprintf(stderr, "host: no directory %s\n", argv[1]);
         return 1;
     }
@@ -189,15 +243,16 @@ static int host(int argc, char **argv) {
     }
     free(xml);
 
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, argc == 3 ? argv[2] : "HelicalGearPair");
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    snprintf(path, sizeof path, "%s/binaries/" PLATFORM_FOLDER "/%s" LIBRARY_SUFFIX, dir,
+             argc == 3 ? argv[2] : "HelicalGearPair");
+    lib = open_library(path);
     if (lib == NULL) {
-        fprintf(stderr, "host: dlopen failed: %s\n", dlerror());
+        report_load_error(path);
         return 1;
     }
-    /* ISO C has no conversion from void * to a function pointer; POSIX guarantees that
-     * dlsym's result can be used as one, so copy the bits (the POSIX-recommended form). */
-#define RESOLVE(var, name) do { void *sym = dlsym(lib, name); \
+    /* ISO C has no conversion from void * to a function pointer; POSIX (and Windows for
+     * GetProcAddress) guarantees that the address can be used as one, so copy the bits. */
+#define RESOLVE(var, name) do { void *sym = library_symbol(lib, name); \
         if (sym == NULL) { fprintf(stderr, "host: the FMU does not export %s\n", name); return 1; } \
         memcpy(&var, &sym, sizeof var); } while (0)
     RESOLVE(get_version, "fmi2GetVersion");
@@ -239,7 +294,7 @@ static int host(int argc, char **argv) {
     if ((st = get_real(c, vr, 3, out)) != fmi2OK) return failed("fmi2GetReal", st);
     if ((st = terminate(c)) != fmi2OK) return failed("fmi2Terminate", st);
     free_instance(c);
-    dlclose(lib);
+    close_library(lib);
 
     for (i = 0; i < 3; i++) printf("%s = %.17g\n", names[i], out[i]);
     for (i = 0; i < 3; i++)
@@ -257,6 +312,15 @@ static int host(int argc, char **argv) {
     return 0;
 }
 
+#if defined(_WIN32)
+int main(int argc, char **argv) {
+    if (argc >= 3 && strcmp(argv[argc - 2], "--stack-kib") == 0) {
+        fprintf(stderr, "host: --stack-kib is not supported on this platform\n");
+        return 2;
+    }
+    return host(argc, argv);
+}
+#else
 typedef struct {
     int argc;
     char **argv;
@@ -291,3 +355,4 @@ int main(int argc, char **argv) {
     pthread_attr_destroy(&attr);
     return run.status;
 }
+#endif
