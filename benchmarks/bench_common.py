@@ -27,6 +27,7 @@ def fmpy_loop(md, unzip: str, n: int, h: float, value_references=None) -> float:
     wall = time.perf_counter() - t0
     fmu.terminate()
     fmu.freeInstance()
+    fmu.freeLibrary()
     return wall
 
 

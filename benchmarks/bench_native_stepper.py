@@ -96,7 +96,7 @@ def main(argv=None) -> int:
             cases[(name, "C host")] = lambda u=unzip, n=name: c_host(exe, u, finals, n)
             cases[(name, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u, int(round(STOP_TIME / STEP)), STEP)
         med = interleaved_medians(cases, args.rounds)
-    if len(set(finals.values())) != 1:
+    if any(len(v) != 3 for v in finals.values()) or len(set(finals.values())) != 1:
         print(f"bench_native_stepper: the FMUs' final outputs differ: {finals}", file=sys.stderr)
         return 1
     print(f"native HelicalGearPair FMU, paper case: {STOP_TIME:g} s at {STEP:g} s, median of {args.rounds} "

@@ -392,11 +392,24 @@ def table_from_bytes(raw: bytes, source: str = "<bytes>", expected_hash: str | N
                          f"(truncated or corrupt?): {exc}") from None
     if "meta" not in data:
         raise ValueError(f"mesh table {source!r} has no 'meta' header: not a gearmodel table")
-    try:
-        header = json.loads(bytes(data.pop("meta")).decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"mesh table {source!r} has a corrupt header: {exc}") from None
+    header = parse_table_header(bytes(data.pop("meta")), f"mesh table {source!r}")
     return table_from_parts(header, data, source, expected_hash)
+
+
+def parse_table_header(raw: bytes, what: str) -> dict:
+    """A table file's JSON header: a JSON object whose ``scalars``, ``gear`` and ``options`` are
+    objects; ValueError naming ``what`` for anything else (undecodable, not JSON, nested
+    beyond the parser's depth, fields missing or of another type)."""
+    try:
+        header = json.loads(raw.decode())
+    except (UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"{what} has a corrupt header: {exc}") from None
+    if not isinstance(header, dict):
+        raise ValueError(f"{what} has a corrupt header: not a JSON object")
+    bad = [k for k in ("scalars", "gear", "options") if not isinstance(header.get(k), dict)]
+    if bad:
+        raise ValueError(f"{what} has a corrupt header: {bad} missing or not objects")
+    return header
 
 
 def table_from_parts(header: dict, data: dict, source: str, expected_hash: str | None = None) -> MeshTable:

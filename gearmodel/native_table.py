@@ -42,7 +42,8 @@ import struct
 
 import numpy as np
 
-from .mesh_table import MeshTable, coast_rows, computed_phase_count, table_from_bytes, table_from_parts
+from .mesh_table import (MeshTable, coast_rows, computed_phase_count, parse_table_header, table_from_bytes,
+                         table_from_parts)
 
 TABLE_FILE = "mesh_table.bin"
 TABLE_MAGIC = b"GMTABLE5"
@@ -142,12 +143,7 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
         data.update({name: np.zeros(grid) for name in NO_LOAD_ROWS})
     if not flags & HAS_COAST_ROWS:
         data.update(coast_rows({name: data[name] for name in MIRRORED}))
-    try:
-        header = json.loads(raw[at:at + header_len].decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"mesh table {source!r} has a corrupt header: {exc}") from None
-    if not isinstance(header, dict):
-        raise ValueError(f"mesh table {source!r} has a corrupt header: not a JSON object")
+    header = parse_table_header(raw[at:at + header_len], f"mesh table {source!r}")
     table = table_from_parts(header, data, source, expected_hash)
     # the C reader's gear scalars are those of the table (the content hash covers the header's)
     stored = struct.unpack_from("<8d", raw, SCALARS_OFFSET)

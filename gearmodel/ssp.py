@@ -55,6 +55,7 @@ import contextlib
 import math
 import os
 import zipfile
+import zlib
 from pathlib import Path
 from xml.etree.ElementTree import Element, ParseError, SubElement, fromstring, tostring
 
@@ -188,11 +189,18 @@ def run_fmpy(ssp, stop_time: float, step: float) -> np.ndarray:
     return structured_result(["time"] + names, rows)
 
 
+#: The ``type`` of the SSD annotation libcosim reads its algorithm from.
+OSP_ANNOTATION = "com.opensimulationplatform"
+
+
 def archive_fixed_step(ssp) -> tuple | None:
     """``(base step in ns, worker threads)`` of the libcosim algorithm an SSP archive (or its
-    unpacked folder) names in its OSP annotation (``osp:FixedStepAlgorithm``, as
-    :func:`write_ssp` writes it), with the seconds truncated to whole nanoseconds as libcosim
-    reads them; None if it names none (or the annotation cannot be read)."""
+    unpacked folder) names where libcosim's SSP parser reads it: ``ssd:DefaultExperiment /
+    ssd:Annotations / ssc:Annotation[type="com.opensimulationplatform"] / osp:Algorithm /
+    osp:FixedStepAlgorithm`` (the last one), the ``osp`` prefix literal as libcosim matches it,
+    the seconds truncated to whole nanoseconds as libcosim reads them; None if it names none
+    there, or the archive or the annotation cannot be read (libcosimpy crashes the process when
+    asked to run an archive by an annotation libcosim does not find)."""
     path = Path(ssp)
     try:
         if path.is_dir():
@@ -201,27 +209,37 @@ def archive_fixed_step(ssp) -> tuple | None:
             with zipfile.ZipFile(path) as z:
                 ssd = z.read("SystemStructure.ssd")
         root = fromstring(ssd)
-    except (OSError, KeyError, zipfile.BadZipFile, ParseError):
+    except (OSError, KeyError, EOFError, RuntimeError, NotImplementedError, ValueError, zlib.error,
+            zipfile.BadZipFile, ParseError, RecursionError):
         return None
-    for algorithm in root.iter(f"{{{OSP_NS}}}FixedStepAlgorithm"):
-        try:
-            seconds = float(algorithm.get("baseStepSize", ""))
-            workers = int(algorithm.get("numWorkerThreads", "-1"))
-        except ValueError:
-            return None
-        return (int(seconds * 1e9), workers) if math.isfinite(seconds) and seconds > 0 else None
-    return None
+    if b"<osp:FixedStepAlgorithm" not in ssd:   # libcosim matches the prefixed name
+        return None
+    ns = {"ssd": NS["ssd"], "ssc": NS["ssc"], "osp": OSP_NS}
+    found = None
+    for experiment in root.findall("ssd:DefaultExperiment", ns):
+        for annotation in experiment.findall("ssd:Annotations/ssc:Annotation", ns):
+            if annotation.get("type") == OSP_ANNOTATION:
+                found = annotation.findall("osp:Algorithm/osp:FixedStepAlgorithm", ns)[-1:] or found
+    if not found:
+        return None
+    try:
+        ns_step = float(found[0].get("baseStepSize", "")) * 1e9
+        workers = int(found[0].get("numWorkerThreads", "-1"))
+    except ValueError:
+        return None
+    return (int(ns_step), workers) if 1.0 <= ns_step < 2.0 ** 63 else None
 
 
-def libcosim_ssp_execution(ssp, h_ns: int):
+def libcosim_ssp_execution(ssp, h_ns: int, own: tuple | None = None):
     """``(execution, worker_free)``: libcosimpy's ``CosimExecution`` of an SSP archive with the
-    fixed step ``h_ns`` ns. If the archive's own algorithm (:func:`archive_fixed_step`) has this
-    step, libcosim is left to take it (its annotation's worker threads: none in the archives of
-    :func:`write_ssp`, ``worker_free``); otherwise the step is passed explicitly and libcosim
-    runs its default worker pool. RuntimeError with libcosim's reason if it cannot load it."""
+    fixed step ``h_ns`` ns. If the archive's own algorithm (``own``, default
+    :func:`archive_fixed_step` of it) has this step, libcosim is left to take it (its
+    annotation's worker threads: none in the archives of :func:`write_ssp`, ``worker_free``);
+    otherwise the step is passed explicitly and libcosim runs its default worker pool.
+    RuntimeError with libcosim's reason if it cannot load the archive."""
     from libcosimpy.CosimExecution import CosimExecution
 
-    own = archive_fixed_step(ssp)
+    own = archive_fixed_step(ssp) if own is None else own
     path = str(Path(ssp).resolve())
     try:
         if own is not None and own[0] == h_ns:
@@ -248,8 +266,8 @@ def run_libcosim(ssp, stop_time: float, step: float, record=None, one_core: bool
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
     own = archive_fixed_step(ssp)
-    with libcosim_on_one_core(one_core and not (own is not None and own == (h_ns, 0))):
-        execution, _ = libcosim_ssp_execution(ssp, h_ns)
+    with libcosim_on_one_core(one_core and own != (h_ns, 0)):
+        execution, _ = libcosim_ssp_execution(ssp, h_ns, own)
         return _run_ssp_execution(execution, n, h_ns, record)
 
 
@@ -358,7 +376,7 @@ def _osp_fixed_step(experiment, h_ns: int) -> None:
     truncates the seconds to whole nanoseconds), and no worker threads (:func:`libcosim_ssd`);
     other importers ignore it."""
     annotation = SubElement(SubElement(experiment, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
-                            type="com.opensimulationplatform")
+                            type=OSP_ANNOTATION)
     SubElement(SubElement(annotation, _q("osp", "Algorithm")), _q("osp", "FixedStepAlgorithm"),
                baseStepSize=repr((h_ns + 0.5) * 1e-9), numWorkerThreads="0")
 

@@ -824,10 +824,13 @@ def test_gear_info_confines_the_table_file_to_resources(fmus, tmp_path):
 
 
 def test_archive_fixed_step_reads_libcosims_annotation_and_nothing_else(tmp_path):
-    """The step libcosim reads from an OSP annotation (seconds truncated to whole ns, as
-    write_ssp writes them half a nanosecond above), and None for what names no algorithm:
-    a file that is not an archive, an archive without SystemStructure.ssd, an SSD without the
-    annotation, or with a base step that is not a positive number."""
+    """The step libcosim reads from the OSP annotation of the default experiment (seconds
+    truncated to whole ns, as write_ssp writes them half a nanosecond above; the last algorithm
+    there counts), and None for what libcosim would not find there: a file that is not an
+    archive, an archive without SystemStructure.ssd, an SSD without the annotation, with the
+    algorithm outside the default experiment or in an annotation of another type (libcosimpy
+    crashes the process when asked to run such an archive by its own algorithm), or with a
+    base step that is not a positive number of nanoseconds."""
     import zipfile
 
     def archive(name, ssd):
@@ -837,19 +840,28 @@ def test_archive_fixed_step_reads_libcosims_annotation_and_nothing_else(tmp_path
                 z.writestr("SystemStructure.ssd", ssd)
         return path
 
-    def ssd(step):
-        return ('<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
-                f'xmlns:osp="{ssp.OSP_NS}"><osp:FixedStepAlgorithm baseStepSize="{step}" numWorkerThreads="0"/>'
-                '</ssd:SystemStructureDescription>')
+    def algorithm(step, workers="0"):
+        return f'<osp:Algorithm><osp:FixedStepAlgorithm baseStepSize="{step}" numWorkerThreads="{workers}"/></osp:Algorithm>'
+
+    def ssd(*steps, where="experiment", kind=ssp.OSP_ANNOTATION):
+        annotation = (f'<ssd:Annotations><ssc:Annotation type="{kind}">{"".join(algorithm(s) for s in steps)}'
+                      '</ssc:Annotation></ssd:Annotations>')
+        inner = f"<ssd:DefaultExperiment>{annotation}</ssd:DefaultExperiment>" if where == "experiment" else annotation
+        return (f'<ssd:SystemStructureDescription xmlns:ssd="{ssp.NS["ssd"]}" xmlns:ssc="{ssp.NS["ssc"]}" '
+                f'xmlns:osp="{ssp.OSP_NS}">{inner}</ssd:SystemStructureDescription>')
 
     assert ssp.archive_fixed_step(archive("a.ssp", ssd(repr(1000000.5e-9)))) == (1000000, 0)
+    assert ssp.archive_fixed_step(archive("two.ssp", ssd("1e-3", "2e-3"))) == (2000000, 0)   # the last one
     folder = tmp_path / "unpacked"
     folder.mkdir()
     (folder / "SystemStructure.ssd").write_text(ssd("2.5e-4"))
     assert ssp.archive_fixed_step(folder) == (250000, 0)
     (tmp_path / "not.ssp").write_bytes(b"not a zip archive")
     for path in (tmp_path / "not.ssp", tmp_path / "missing.ssp", archive("empty.ssp", None),
-                 archive("plain.ssp", "<ssd:SystemStructureDescription xmlns:ssd=\"x\"/>"),
-                 archive("broken.ssp", "<unclosed"), archive("nan.ssp", ssd("nan")),
-                 archive("negative.ssp", ssd("-1e-3")), archive("text.ssp", ssd("fast"))):
+                 archive("plain.ssp", f'<ssd:SystemStructureDescription xmlns:ssd="{ssp.NS["ssd"]}"/>'),
+                 archive("broken.ssp", "<unclosed"), archive("outside.ssp", ssd("1e-3", where="root")),
+                 archive("other_type.ssp", ssd("1e-3", kind="com.example")),
+                 archive("nan.ssp", ssd("nan")), archive("negative.ssp", ssd("-1e-3")),
+                 archive("huge.ssp", ssd("1e300")), archive("sub_ns.ssp", ssd("1e-10")),
+                 archive("text.ssp", ssd("fast"))):
         assert ssp.archive_fixed_step(path) is None, path.name

@@ -160,7 +160,7 @@ def _resealed(raw: bytes, at: int, fmt: str, value) -> bytes:
     return bytes(data)
 
 
-def test_native_fmu_carries_one_3d_table_and_python_rebuilds_it_bit_for_bit(native3d, python3d):
+def test_native_fmu_carries_one_3d_table_and_python_rebuilds_it_bit_for_bit(native3d, python3d, tmp_path):
     """The native FMU's only copy of the table is resources/mesh_table_3d.bin; rebuilt from it,
     the table is the pythonfmu FMU's .npz table array for array, bit for bit, with the build's
     content hash. Its size is the one the layout states, counted here."""
@@ -172,7 +172,7 @@ def test_native_fmu_carries_one_3d_table_and_python_rebuilds_it_bit_for_bit(nati
     assert info["table_file"] == "mesh_table_3d.bin"
     back = table_file.table_from_native_bytes_3d(raw, expected_hash=info["table_hash"])
     with zipfile.ZipFile(python3d) as z, z.open("resources/mesh_table_3d.npz") as fh:
-        ref_path = Path(python3d).with_suffix(".table.npz")
+        ref_path = tmp_path / "pythonfmu_table.npz"
         ref_path.write_bytes(fh.read())
     ref = load_table_3d(ref_path, info["table_hash"])
     for name in ("phase", "mu", *d3.table3d.GRID_ARRAYS):
@@ -203,6 +203,23 @@ def test_damaged_or_foreign_3d_tables_are_refused_by_both_readers(native3d, tmp_
         (_resealed(raw, 16, "<I", 3), "expected"),                    # another header length
         (_resealed(raw, at, "<d", 32.0), r"binary scalars \['z1'\]"),   # not the header's z1
         (_resealed(raw, at + 8 * 9, "<d", 1.0), "corrupt: content hash"),   # an array value
+    ]
+    # forged headers, the file resealed: fields missing, nesting beyond the JSON parser's depth
+    n_phase, n_mu, header_len = struct.unpack_from("<III", raw, 8)
+    header = json.loads(raw[-32 - header_len:-32])
+
+    def with_header(meta: bytes) -> bytes:
+        body = raw[:-32 - header_len] + meta
+        body = body[:16] + struct.pack("<I", len(meta)) + body[20:]
+        return body + hashlib.sha256(body).digest()
+
+    python_cases += [
+        (with_header(json.dumps({k: v for k, v in header.items() if k != "gear"}).encode()),
+         r"corrupt header: \['gear'\] missing or not objects"),
+        (with_header(json.dumps({**header, "options": None}).encode()), r"\['options'\] missing or not objects"),
+        (with_header(b"[" * 200_000 + b"]" * 200_000), "corrupt header"),
+        (with_header(json.dumps({**header, "scalars": {**header["scalars"], "z1": "31"}}).encode()),
+         "corrupt: content hash"),
     ]
     for data, message in python_cases:
         with pytest.raises(ValueError, match=message):

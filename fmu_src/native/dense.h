@@ -8,12 +8,15 @@
 
 /* The instruction sets of the hot loops (the sub-steps, the products of the matrix exponential),
  * one clone each, chosen at load time by GCC's function multi-versioning on x86-64 Linux:
- * AVX-512F, AVX2 and baseline x86-64. Compiled without floating-point contraction, every
- * clone gives the same bits (GEARMODEL_BASELINE_ONLY builds the baseline alone, which
- * tests/test_fmu_native_c.py compares bit for bit); none under the address sanitizer. */
+ * AVX-512F, AVX2 and baseline x86-64. Without floating-point contraction every clone gives
+ * the same bits (GEARMODEL_BASELINE_ONLY builds the baseline alone, which
+ * tests/test_fmu_native_c.py compares bit for bit); the clones say so themselves
+ * (optimize("fp-contract=off")), because AVX-512F has fused multiply-adds, which GCC's default
+ * (-ffp-contract=fast) would use in that clone alone when the shipped source is compiled
+ * without this project's flags. None under the address sanitizer. */
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && defined(__linux__) \
     && !defined(__SANITIZE_ADDRESS__) && !defined(GEARMODEL_BASELINE_ONLY)
-#define DENSE_HOT_CLONES __attribute__((target_clones("avx512f", "avx2", "default")))
+#define DENSE_HOT_CLONES __attribute__((target_clones("avx512f", "avx2", "default"), optimize("fp-contract=off")))
 #else
 #define DENSE_HOT_CLONES
 #endif

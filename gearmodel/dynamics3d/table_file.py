@@ -21,10 +21,11 @@ import io
 import json
 import os
 import struct
+import zipfile
 
 import numpy as np
 
-from ..mesh_table import content_hash_of, read_table_file, verify_content_hash, write_npz_atomic
+from ..mesh_table import content_hash_of, parse_table_header, read_table_file, verify_content_hash, write_npz_atomic
 from .table3d import GRID_ARRAYS, MeshTable3D
 
 NATIVE_MAGIC = b"GMTAB3D2"
@@ -71,10 +72,11 @@ def load_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
             raw = fh.read()
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             data = {k: np.array(z[k]) for k in z.files}
-        header = json.loads(bytes(data.pop("meta")).decode())
-    except (OSError, ValueError, KeyError, UnicodeDecodeError) as exc:
+        meta = bytes(data.pop("meta"))
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"3-D mesh table {path!r} cannot be read: {exc}") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
+    header = parse_table_header(meta, f"3-D mesh table {path!r}")
+    if header.get("format") != FORMAT:
         raise ValueError(f"3-D mesh table {path!r} is not of format {FORMAT}")
     stored = header.pop("content_hash", None)
     if set(data) != {"phase", "mu", *GRID_ARRAYS}:
@@ -90,14 +92,18 @@ def native_table_bytes_3d(table: MeshTable3D) -> bytes:
     meta = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
     if len(meta) > MAX_HEADER:
         raise ValueError(f"the 3-D table's JSON header has {len(meta)} bytes; the format allows at most {MAX_HEADER}")
-    sc = table.scalars
-    body = [NATIVE_MAGIC, struct.pack("<III", table.phase.size, table.mu.size, len(meta)),
-            struct.pack(f"<{len(NATIVE_SCALARS)}d", *(float(sc[k]) for k in NATIVE_SCALARS))]
+    body = [NATIVE_MAGIC, struct.pack("<III", table.phase.size, table.mu.size, len(meta)), _native_scalars(table)]
     for a in (table.phase, table.mu, *(getattr(table, n) for n in GRID_ARRAYS)):
         body.append(np.ascontiguousarray(a, dtype="<f8").tobytes())
     body.append(meta)
     data = b"".join(body)
     return data + hashlib.sha256(data).digest()
+
+
+def _native_scalars(table: MeshTable3D) -> bytes:
+    """The scalars the C unit reads (:data:`NATIVE_SCALARS`), little-endian float64; KeyError,
+    TypeError or ValueError if the table lacks one or it is not a number."""
+    return struct.pack(f"<{len(NATIVE_SCALARS)}d", *(float(table.scalars[k]) for k in NATIVE_SCALARS))
 
 
 def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
@@ -131,18 +137,19 @@ def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
 
     data = {"phase": take(n_phase), "mu": take(n_mu)}
     data.update({name: take(grid).reshape(n_mu, n_phase) for name in GRID_ARRAYS})
-    try:
-        header = json.loads(raw[at:at + header_len].decode())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"3-D mesh table {source!r} has a corrupt header: {exc}") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT or not isinstance(header.get("scalars"), dict):
+    header = parse_table_header(raw[at:at + header_len], f"3-D mesh table {source!r}")
+    if header.get("format") != FORMAT:
         raise ValueError(f"3-D mesh table {source!r} has a corrupt header: not a {FORMAT} header")
     stored = header.pop("content_hash", None)
     verify_content_hash(header, data, stored, expected_hash, f"3-D mesh table {source!r}")
     table = MeshTable3D(scalars=header["scalars"], gear=header["gear"], options=header["options"], **data)
     # the C reader's scalars are the table's (the content hash covers the header's)
-    binary = struct.unpack_from(f"<{len(NATIVE_SCALARS)}d", raw, NATIVE_SCALARS_OFFSET)
-    bad = [k for k, v in zip(NATIVE_SCALARS, binary) if v != float(table.scalars[k])]
+    try:
+        written = _native_scalars(table)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"3-D mesh table {source!r}: its header lacks a number the C unit reads: {exc!r}") from None
+    bad = [k for i, k in enumerate(NATIVE_SCALARS)   # compared as bytes: -0.0 is not 0.0 to the C unit's bits
+           if raw[NATIVE_SCALARS_OFFSET + 8 * i:NATIVE_SCALARS_OFFSET + 8 * i + 8] != written[8 * i:8 * i + 8]]
     if bad:
         raise ValueError(f"3-D mesh table {source!r}: the binary scalars {bad} differ from the table's")
     return table
