@@ -1,8 +1,10 @@
-"""Build the HelicalGearPair FMI 2.0 co-simulation FMU (pythonfmu) for a gear set.
+"""Build the HelicalGearPair FMI 2.0 co-simulation FMU (native C or pythonfmu) for a gear set.
 
 :func:`build_fmu` computes the friction-modulated mesh-stiffness table of the gear set
-(or reuses a cached one), bundles it with the runtime code and the slave
-``fmu_src/helical_gear_pair.py`` and writes ``<out_dir>/HelicalGearPair.fmu``.
+(or reuses a cached one) and writes ``<out_dir>/HelicalGearPair.fmu``: with the native
+backend through :mod:`gearmodel.fmu_native` (the C library compiled here, the table in
+``resources/``), with the pythonfmu backend by bundling the table with the runtime code
+and the slave ``fmu_src/helical_gear_pair.py`` as described below.
 
 Runtime isolation
 -----------------
@@ -527,7 +529,7 @@ def main(argv=None) -> int:
 
     parser = argparse.ArgumentParser(
         prog="build_fmu.py",
-        description=(f"Build the {MODEL_NAME} FMI 2.0 co-simulation FMU (pythonfmu). Computes the "
+        description=(f"Build the {MODEL_NAME} FMI 2.0 co-simulation FMU (native C or pythonfmu, see --backend). Computes the "
                      "friction-modulated mesh-stiffness table of the gear set (or reuses a cached one), "
                      "bundles it with the runtime code and writes DIR/HelicalGearPair.fmu. "
                      "Inputs: T1, T2 [N m]. Outputs: y1, z1, y2, z2 [m], theta1, theta2 [rad], "
