@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -38,7 +37,7 @@ sys.path.insert(0, str(REPO))
 
 from fmpy import extract, read_model_description, simulate_fmu  # noqa: E402
 
-from bench_common import fmpy_loop, interleaved_medians  # noqa: E402
+from bench_common import c_host, compile_c_host, fmpy_loop, interleaved_medians  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 from gearmodel.fmu_native import find_compiler  # noqa: E402
 
@@ -68,12 +67,6 @@ def libcosim_no_workers_run(path, n, h):
     if not ex.step(n):
         raise RuntimeError("libcosim run failed")
     return time.perf_counter() - t0
-
-
-def c_host(exe, unzip):
-    """tests/native/host.c (1 s at 1 ms): the wall time of its stepping loop, as it reports it."""
-    out = subprocess.run([str(exe), str(unzip)], capture_output=True, text=True, check=True)
-    return float(json.loads(out.stdout.strip().splitlines()[-1])["wall_s"])
 
 
 def timed(fn):
@@ -108,12 +101,11 @@ def main(argv=None) -> int:
                 cases[(b, "libcosim, 0 workers")] = lambda p=path: libcosim_no_workers_run(p, n, args.step)
             except ImportError:
                 pass
-        host_src, cc = REPO / "tests" / "native" / "host.c", find_compiler()
-        if host_src.exists() and cc and args.stop_time == 1.0 and args.step == 1e-3:
-            exe = tmp / "host"
-            subprocess.run([*cc.split(), "-std=c99", "-O2", str(host_src), "-o", str(exe), "-ldl", "-lm"], check=True)
+        cc = find_compiler()
+        if cc and args.stop_time == 1.0 and args.step == 1e-3:   # host.c's run
+            exe = compile_c_host(cc, tmp / "host")
             unzip = tmp / "unzip_native"
-            cases[("native", "C host")] = lambda: c_host(exe, unzip)
+            cases[("native", "C host")] = lambda: c_host(exe, unzip)[0]
         med = interleaved_medians(cases, args.rounds, timed)
         shutil.rmtree(tmp / "cache", ignore_errors=True)
     print(f"HelicalGearPair FMU, paper case: {args.stop_time:g} s at a communication step of {args.step:g} s, "

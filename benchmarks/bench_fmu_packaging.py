@@ -20,7 +20,6 @@ Needs git and this repository's history (the base revision).
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,6 +29,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
+from bench_common import run_in_worktree  # noqa: E402
 from gearmodel import drivetrain as dt, ssp  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 
@@ -48,13 +48,8 @@ build_fmu(out_dir=out / "gear")
 
 def build_base(rev: str, tmp: Path) -> Path:
     """The base revision's drivetrain FMUs, built in a worktree by that revision's code."""
-    tree, out = tmp / "base_tree", tmp / "base_fmus"
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-f", str(tree), rev], check=True,
-                   capture_output=True)
-    try:
-        subprocess.run([sys.executable, "-c", BUILD, str(tree), str(out)], check=True, cwd=tree)
-    finally:
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    out = tmp / "base_fmus"
+    run_in_worktree(rev, tmp, BUILD, str(out))
     return out
 
 

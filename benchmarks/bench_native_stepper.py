@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -36,7 +35,7 @@ sys.path.insert(0, str(REPO))
 
 from fmpy import extract, read_model_description  # noqa: E402
 
-from bench_common import fmpy_loop, interleaved_medians  # noqa: E402
+from bench_common import c_host, compile_c_host, fmpy_loop, interleaved_medians, run_in_worktree  # noqa: E402
 from gearmodel.fmu_build import build_fmu  # noqa: E402
 from gearmodel.fmu_native import find_compiler  # noqa: E402
 
@@ -52,23 +51,16 @@ print(build_fmu(out_dir=Path(sys.argv[2]), cache_dir=Path(sys.argv[3]), backend=
 
 def build_base(rev: str, tmp: Path) -> Path:
     """The base revision's native gear FMU, built in a worktree by that revision's code."""
-    tree = tmp / "base_tree"
-    subprocess.run(["git", "-C", str(REPO), "worktree", "add", "--detach", "-f", str(tree), rev], check=True,
-                   capture_output=True)
-    try:
-        out = subprocess.run([sys.executable, "-c", BUILD, str(tree), str(tmp / "base_fmu"), str(tmp / "base_cache")],
-                             check=True, cwd=tree, capture_output=True, text=True).stdout
-    finally:
-        subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(tree)], capture_output=True)
+    out = run_in_worktree(rev, tmp, BUILD, str(tmp / "base_fmu"), str(tmp / "base_cache"))
     return Path(out.strip().splitlines()[-1])
 
 
-def c_host(exe: Path, unzip: str, finals: dict, name: str) -> float:
-    """tests/native/host.c: the wall time of its stepping loop; its final outputs' digits
-    into ``finals[name]``."""
-    out = subprocess.run([str(exe), unzip], capture_output=True, text=True, check=True).stdout
+def c_host_finals(exe: Path, unzip: str, finals: dict, name: str) -> float:
+    """:func:`bench_common.c_host`'s wall time; the host's final outputs' digits into
+    ``finals[name]``."""
+    wall, out = c_host(exe, unzip)
     finals[name] = tuple(re.findall(r"^(?:theta1|omega1|F_mesh) = (\S+)$", out, re.M))
-    return float(json.loads(out.strip().splitlines()[-1])["wall_s"])
+    return wall
 
 
 def main(argv=None) -> int:
@@ -86,14 +78,12 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         fmus = {"base " + args.base: build_base(args.base, tmp),
                 "this checkout": build_fmu(out_dir=tmp / "now", cache_dir=tmp / "cache", backend="native")}
-        exe = tmp / "host"
-        subprocess.run([*cc.split(), "-std=c99", "-O2", "-pthread", str(REPO / "tests" / "native" / "host.c"),
-                        "-o", str(exe), "-ldl", "-lm"], check=True)
+        exe = compile_c_host(cc, tmp / "host")
         cases, finals = {}, {}
         for i, (name, path) in enumerate(fmus.items()):
             unzip = extract(str(path), unzipdir=str(tmp / f"unzip{i}"))
             md = read_model_description(str(path))
-            cases[(name, "C host")] = lambda u=unzip, n=name: c_host(exe, u, finals, n)
+            cases[(name, "C host")] = lambda u=unzip, n=name: c_host_finals(exe, u, finals, n)
             cases[(name, "FMU2Slave loop")] = lambda m=md, u=unzip: fmpy_loop(m, u, int(round(STOP_TIME / STEP)), STEP)
         med = interleaved_medians(cases, args.rounds)
     if any(len(v) != 3 for v in finals.values()) or len(set(finals.values())) != 1:

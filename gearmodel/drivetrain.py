@@ -72,7 +72,7 @@ def gear_info(fmu, parameters=None) -> GearInfo:
     from fmpy import read_model_description
 
     from gearmodel import dynamics
-    from gearmodel.native_table import fmu_table
+    from gearmodel.native_table import fmu_table, resource_reader
 
     md = read_model_description(str(fmu))
     start = {v.name: float(v.start) for v in md.modelVariables if v.start is not None}
@@ -82,7 +82,7 @@ def gear_info(fmu, parameters=None) -> GearInfo:
     start.update({k: float(v) for k, v in (parameters or {}).items()})
     with zipfile.ZipFile(fmu) as zf:
         info = json.loads(zf.read(f"resources/{fmu_build.BUILD_INFO_FILE}"))
-        table = fmu_table(info, lambda name: zf.read(f"resources/{name}"), Path(fmu).name)
+        table = fmu_table(info, resource_reader(zf), Path(fmu).name)
     kwargs = {k: start[k] for k in fmu_build.DYNAMIC_PARAMETERS}
     if start["omega1_start"] > 0:
         kwargs["omega1"] = start["omega1_start"]

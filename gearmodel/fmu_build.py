@@ -330,8 +330,12 @@ def build_with_pythonfmu(script: Path, model: str, out_dir: Path, project_files,
     return final
 
 
-def fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) -> tuple[dict, dict]:
+def fmu_defaults(runtime, table, gear: GearPair, config: FmuConfig) -> tuple[dict, dict]:
     """Start values of the parameters and inputs: the bundled library's defaults, then the config.
+
+    ``runtime``: the ``(mesh_table, dynamics)`` modules that compute them (the pythonfmu
+    bundle's copies, or the installed ones); ``table``: a MeshTable of that ``mesh_table``, or
+    the path of a table file it loads (a bundle's MeshTable is its own class).
 
     J1, J2 from the gear blanks (``DynamicParameters.from_gear``); max_internal_step the
     library's accurate FMU step for these parameters (``dynamics.fmu_internal_step``); T1 the table's
@@ -339,7 +343,8 @@ def fmu_defaults(runtime, table_file: Path, gear: GearPair, config: FmuConfig) -
     (``mean_load_torque``), so that the defaults run at a steady operating point.
     """
     mesh_table, dynamics = runtime
-    table = mesh_table.load_table(table_file)
+    if not isinstance(table, mesh_table.MeshTable):
+        table = mesh_table.load_table(table)
     given = {k: float(v) for k, v in config.parameters.items()}
     omega1 = given.get("omega1_start", float(dynamics.DynamicParameters().omega1))
     kwargs = {k: given[k] for k in DYNAMIC_PARAMETERS if k in given}

@@ -378,10 +378,7 @@ def build_gear_pair_fmu(config, out_dir="dist", cache_dir=None, table=None, cc: 
         table = fb.fmu_table_for(config, cache_dir)
     if find_compiler() is None:
         raise CompilerNotFound("no C compiler found (set CC or install cc); build with --backend pythonfmu")
-    with tempfile.TemporaryDirectory(prefix="gearpair_native_") as tmp:
-        npz = Path(tmp) / "table.npz"
-        mesh_table.save_table(table, npz)
-        parameters, inputs = fb.fmu_defaults((mesh_table, dynamics), npz, gear, config)
+    parameters, inputs = fb.fmu_defaults((mesh_table, dynamics), table, gear, config)
     data = native_table_bytes(table)
     table_sha = hashlib.sha256(data[:-32]).hexdigest()
     factor = float(config.limits.get("torque_factor", fb.DEFAULT_TORQUE_FACTOR))

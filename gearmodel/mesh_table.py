@@ -372,11 +372,21 @@ def load_table(path, expected_hash: str | None = None) -> MeshTable:
     return table_from_bytes(raw, source=path, expected_hash=expected_hash)
 
 
+#: The largest table file the readers load [bytes]: above any table the formats allow (the
+#: native ones at most about 0.4 GB, :mod:`gearmodel.native_table`), checked before reading.
+MAX_TABLE_BYTES = 1 << 30
+
+
 def read_table_file(path, what: str) -> tuple:
-    """``(path as str, its bytes)``; ValueError naming ``what`` and the path if it cannot be read."""
+    """``(path as str, its bytes)``; ValueError naming ``what`` and the path if it cannot be read
+    or is larger than :data:`MAX_TABLE_BYTES`."""
     path = os.fspath(path)
     try:
         with open(path, "rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_TABLE_BYTES:
+                raise ValueError(f"{what} {path!r} has {size} bytes, more than any table "
+                                 f"({MAX_TABLE_BYTES} at most): not a table file")
             return path, fh.read()
     except OSError as exc:
         raise ValueError(f"{what} {path!r} cannot be read: {exc}") from None

@@ -39,11 +39,13 @@ from __future__ import annotations
 import hashlib
 import json
 import struct
+import zipfile
+from pathlib import Path
 
 import numpy as np
 
-from .mesh_table import (MeshTable, coast_rows, computed_phase_count, parse_table_header, table_from_bytes,
-                         table_from_parts)
+from .mesh_table import (MAX_TABLE_BYTES, MeshTable, coast_rows, computed_phase_count, parse_table_header,
+                         table_from_bytes, table_from_parts)
 
 TABLE_FILE = "mesh_table.bin"
 TABLE_MAGIC = b"GMTABLE5"
@@ -63,11 +65,42 @@ COAST_ROWS = tuple(name + "_coast" for name in DRIVE_ROWS)
 NO_LOAD_ROWS = ("no_load_te", "no_load_te_coast")
 #: The drive rows that the coast rows of symmetric teeth mirror (with ste).
 MIRRORED = (*DRIVE_ROWS, "ste")
-#: The largest grid n_mu * n_phase the readers accept (gear_table.c's bound).
-MAX_GRID = 4_000_000
-#: The largest JSON header the readers accept [bytes] (the paper table's is about 1.6 kB).
+#: The bounds of the native table files (this one and the 3-D model's,
+#: :mod:`gearmodel.dynamics3d.table_file`), as the C readers check them: phases, friction
+#: coefficients, grid points n_mu * n_phase, and the JSON header [bytes] (the paper table's is
+#: about 1.6 kB).
+MAX_PHASE, MAX_MU, MAX_GRID = 65536, 1024, 4_000_000
 MAX_HEADER = 1 << 20
 _DIGEST = 32
+
+
+def grid_in_range(n_phase: int, n_mu: int, header_len: int) -> bool:
+    """Whether a native table file's counts are within the formats' bounds."""
+    return 2 <= n_phase <= MAX_PHASE and 1 <= n_mu <= MAX_MU and n_phase * n_mu <= MAX_GRID \
+        and header_len <= MAX_HEADER
+
+
+RANGES = f"2..{MAX_PHASE} phases, 1..{MAX_MU} mu, at most {MAX_GRID} grid points, a header of at most {MAX_HEADER} bytes"
+
+
+def check_sealed(raw: bytes, size: int, what: str) -> None:
+    """ValueError naming ``what`` unless ``raw`` has ``size`` bytes and ends with the SHA-256 of
+    the bytes before it."""
+    if len(raw) != size:
+        raise ValueError(f"{what} has {len(raw)} bytes, expected {size} (truncated or damaged)")
+    if hashlib.sha256(raw[:-_DIGEST]).digest() != raw[-_DIGEST:]:
+        raise ValueError(f"{what} does not match its SHA-256 (damaged)")
+
+
+def array_reader(raw: bytes, at: int):
+    """``take(count, shape) -> float64 array``: the little-endian f64 arrays of ``raw`` one after
+    the other from byte ``at`` (``take.at``: the byte after the last one taken)."""
+    def take(count, shape):
+        a = np.frombuffer(raw, dtype="<f8", count=count, offset=take.at).reshape(shape).astype(float)
+        take.at += 8 * count
+        return a
+    take.at = at
+    return take
 
 
 def _same_bytes(a, b) -> bool:
@@ -117,24 +150,14 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
     if len(raw) < SCALARS_OFFSET + _DIGEST or raw[:8] != TABLE_MAGIC:
         raise ValueError(f"mesh table {source!r} is not a gearmodel native mesh table (format {TABLE_MAGIC.decode()})")
     n_phase, n_mu, flags, header_len = struct.unpack_from("<IIII", raw, 8)
-    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024 and n_phase * n_mu <= MAX_GRID) \
-            or flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS) or header_len > MAX_HEADER:
+    if not grid_in_range(n_phase, n_mu, header_len) or flags & ~(HAS_NO_LOAD_TE | HAS_COAST_ROWS):
         raise ValueError(f"mesh table {source!r}: n_phase={n_phase}, n_mu={n_mu}, flags={flags}, "
-                         f"header_len={header_len} are outside the format's ranges")
+                         f"header_len={header_len} are outside the format's ranges ({RANGES}, flags "
+                         f"{HAS_NO_LOAD_TE | HAS_COAST_ROWS} at most)")
     rows = _layout(flags)
     size = SCALARS_OFFSET + 8 * (len(SCALARS) + 2 * n_phase + n_mu + len(rows) * n_mu * n_phase) + header_len + _DIGEST
-    if len(raw) != size:
-        raise ValueError(f"mesh table {source!r} has {len(raw)} bytes, expected {size} (truncated or damaged)")
-    if hashlib.sha256(raw[:-_DIGEST]).digest() != raw[-_DIGEST:]:
-        raise ValueError(f"mesh table {source!r} does not match its SHA-256 (damaged)")
-    at = SCALARS_OFFSET + 8 * len(SCALARS)
-
-    def take(count, shape):
-        nonlocal at
-        a = np.frombuffer(raw, dtype="<f8", count=count, offset=at).reshape(shape).astype(float)
-        at += 8 * count
-        return a
-
+    check_sealed(raw, size, f"mesh table {source!r}")
+    take = array_reader(raw, SCALARS_OFFSET + 8 * len(SCALARS))
     grid = (n_mu, n_phase)
     data = {"phase": take(n_phase, (n_phase,)), "mu": take(n_mu, (n_mu,))}
     data.update({name: take(n_mu * n_phase, grid) for name in rows})
@@ -143,15 +166,40 @@ def table_from_native_bytes(raw: bytes, source: str = TABLE_FILE, expected_hash:
         data.update({name: np.zeros(grid) for name in NO_LOAD_ROWS})
     if not flags & HAS_COAST_ROWS:
         data.update(coast_rows({name: data[name] for name in MIRRORED}))
-    header = parse_table_header(raw[at:at + header_len], f"mesh table {source!r}")
+    header = parse_table_header(raw[take.at:take.at + header_len], f"mesh table {source!r}")
     table = table_from_parts(header, data, source, expected_hash)
     # the C reader's gear scalars are those of the table (the content hash covers the header's)
-    stored = struct.unpack_from("<8d", raw, SCALARS_OFFSET)
-    expected = struct.unpack("<8d", raw_scalars(table))
-    if stored != expected:
-        bad = [k for k, a, b in zip(SCALARS, stored, expected) if a != b]
-        raise ValueError(f"mesh table {source!r}: the binary gear scalars {bad} differ from the table's")
+    check_scalars(raw, SCALARS_OFFSET, raw_scalars(table), SCALARS, f"mesh table {source!r}")
     return table
+
+
+def check_scalars(raw: bytes, offset: int, expected: bytes, names, what: str) -> None:
+    """ValueError naming ``what`` and the scalars ``names`` whose f64 at ``offset`` of ``raw``
+    differ from ``expected`` (compared as bytes: a -0.0 is not a 0.0 to the C reader's bits)."""
+    bad = [k for i, k in enumerate(names) if raw[offset + 8 * i:offset + 8 * i + 8] != expected[8 * i:8 * i + 8]]
+    if bad:
+        raise ValueError(f"{what}: the binary gear scalars {bad} differ from the table's")
+
+
+def resource_reader(fmu):
+    """``read_resource(name) -> bytes`` for :func:`fmu_table`: a file of the ``resources/`` of an
+    FMU, given as its open ``zipfile.ZipFile`` or its unpacked folder; a file larger than
+    :data:`gearmodel.mesh_table.MAX_TABLE_BYTES` is refused (ValueError) before it is read."""
+    def size_checked(name, size):
+        if size > MAX_TABLE_BYTES:
+            raise ValueError(f"resources/{name} has {size} bytes, more than any table ({MAX_TABLE_BYTES} at most)")
+
+    if isinstance(fmu, zipfile.ZipFile):
+        def read_member(name):
+            size_checked(name, fmu.getinfo(f"resources/{name}").file_size)
+            return fmu.read(f"resources/{name}")
+        return read_member
+
+    def read_file(name):
+        path = Path(fmu) / "resources" / name
+        size_checked(name, path.stat().st_size)
+        return path.read_bytes()
+    return read_file
 
 
 def fmu_table(info: dict, read_resource, what: str) -> MeshTable:
@@ -171,7 +219,7 @@ def fmu_table(info: dict, read_resource, what: str) -> MeshTable:
     source = f"{what}: resources/{table_file}"
     try:
         raw = read_resource(table_file)
-    except (OSError, KeyError) as exc:   # a missing member (zipfile: KeyError) or file
+    except (OSError, KeyError, ValueError) as exc:   # a missing member (zipfile: KeyError) or file, too large
         raise ValueError(f"mesh table {source!r} cannot be read: {exc}") from None
     if raw[:7] == TABLE_MAGIC[:7]:
         return table_from_native_bytes(raw, source, expected_hash=expected)

@@ -230,16 +230,20 @@ def archive_fixed_step(ssp) -> tuple | None:
     return (int(ns_step), workers) if 1.0 <= ns_step < 2.0 ** 63 else None
 
 
-def libcosim_ssp_execution(ssp, h_ns: int, own: tuple | None = None):
+def libcosim_ssp_execution(ssp, h_ns: int):
     """``(execution, worker_free)``: libcosimpy's ``CosimExecution`` of an SSP archive with the
-    fixed step ``h_ns`` ns. If the archive's own algorithm (``own``, default
-    :func:`archive_fixed_step` of it) has this step, libcosim is left to take it (its
-    annotation's worker threads: none in the archives of :func:`write_ssp`, ``worker_free``);
-    otherwise the step is passed explicitly and libcosim runs its default worker pool.
-    RuntimeError with libcosim's reason if it cannot load the archive."""
+    fixed step ``h_ns`` ns. If the archive's own algorithm (:func:`archive_fixed_step`) has this
+    step, libcosim is left to take it (its annotation's worker threads: none in the archives of
+    :func:`write_ssp`, ``worker_free``); otherwise the step is passed explicitly and libcosim
+    runs its default worker pool. RuntimeError with libcosim's reason if it cannot load the
+    archive."""
+    return _ssp_execution(ssp, h_ns, archive_fixed_step(ssp))
+
+
+def _ssp_execution(ssp, h_ns: int, own: tuple | None):
+    """:func:`libcosim_ssp_execution` with the archive's algorithm ``own`` already read."""
     from libcosimpy.CosimExecution import CosimExecution
 
-    own = archive_fixed_step(ssp) if own is None else own
     path = str(Path(ssp).resolve())
     try:
         if own is not None and own[0] == h_ns:
@@ -266,8 +270,9 @@ def run_libcosim(ssp, stop_time: float, step: float, record=None, one_core: bool
     log_output_level(CosimLogLevel.ERROR)
     n, h_ns = libcosim_steps(stop_time, step)
     own = archive_fixed_step(ssp)
+    # the archive's own algorithm has no worker threads exactly when _ssp_execution says worker_free
     with libcosim_on_one_core(one_core and own != (h_ns, 0)):
-        execution, _ = libcosim_ssp_execution(ssp, h_ns, own)
+        execution, _ = _ssp_execution(ssp, h_ns, own)
         return _run_ssp_execution(execution, n, h_ns, record)
 
 
@@ -338,7 +343,7 @@ def libcosim_ssd(instances, connections, h_ns: int, stop_time: float, name: str 
         comp = SubElement(elements, _q("ssd", "Component"), name=inst_name,
                           type="application/x-fmu-sharedlibrary", source=Path(fmu).resolve().as_uri())
         connectors = SubElement(comp, _q("ssd", "Connectors"))
-        for var, kind in ends.get(inst_name, []):
+        for var, kind in dict.fromkeys(ends.get(inst_name, [])):   # an output feeding several inputs: one connector
             SubElement(SubElement(connectors, _q("ssd", "Connector"), name=var, kind=kind), _q("ssc", "Real"))
         _start_values(comp, inst_name, start)
     _connections(system, connections)
@@ -538,8 +543,8 @@ def real_samples_reader(observer, direct: bool = True):
     samples (from step 1) of a Real variable of libcosimpy's time-series ``observer``, as numpy
     arrays.
 
-    Direct (the default where libcosimpy's observer holds its libcosimc pointer as in
-    libcosimpy 0.0.x): one call of libcosimc's ``cosim_observer_slave_get_real_samples`` per
+    Direct (the default where libcosimpy's observer gives its libcosimc pointer, ``ptr()``, as
+    in libcosimpy 0.0.x): one call of libcosimc's ``cosim_observer_slave_get_real_samples`` per
     column into numpy buffers, through a function object of its own (libcosimpy's is left as
     it is). libcosimpy's ``time_series_real_samples`` builds a new ctypes array type and
     function signature per call and converts the samples to lists: about 0.15 ms per column
@@ -548,7 +553,8 @@ def real_samples_reader(observer, direct: bool = True):
     (the same samples; tests/test_drivetrain.py compares both). ``read.direct`` says which."""
     import ctypes
 
-    pointer = getattr(observer, "_CosimObserver__ptr", None) if direct else None
+    ptr = getattr(observer, "ptr", None) if direct else None   # libcosimpy's accessor for other libcosimc calls
+    pointer = ptr() if callable(ptr) else None
     function = None
     if pointer is not None:
         try:

@@ -207,7 +207,7 @@ def _unpack(data: bytes, digest: str) -> GearFmu:
     from fmpy import platform, read_model_description
 
     from gearmodel import fmu_build
-    from gearmodel.native_table import fmu_table
+    from gearmodel.native_table import fmu_table, resource_reader
 
     folder = Path(tempfile.mkdtemp(prefix=digest[:16] + "-", dir=_private_root()))
     written = []
@@ -232,7 +232,7 @@ def _unpack(data: bytes, digest: str) -> GearFmu:
     except zipfile.BadZipFile:
         raise ValueError("the FMU's bytes are not a zip archive") from None
     info = json.loads((unzipped / "resources" / fmu_build.BUILD_INFO_FILE).read_text(encoding="utf-8"))
-    table = fmu_table(info, lambda name: (unzipped / "resources" / name).read_bytes(), "the FMU")
+    table = fmu_table(info, resource_reader(unzipped), "the FMU")
     md = read_model_description(str(unzipped / "modelDescription.xml"))
     files = tuple((str(p), _identity(os.lstat(p))) for p in written)
     return GearFmu(digest=digest, data=data, folder=str(folder), archive=str(archive), md=md,

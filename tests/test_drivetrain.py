@@ -823,6 +823,19 @@ def test_gear_info_confines_the_table_file_to_resources(fmus, tmp_path):
     assert dt.gear_info(src).ratio > 1
 
 
+def test_libcosim_ssd_names_each_connector_once_when_an_output_feeds_two_inputs():
+    """SSP: a component's connector names are unique; an output coupled to two inputs is one
+    connector with two connections."""
+    from xml.etree.ElementTree import fromstring
+
+    xml = fromstring(ssp.libcosim_ssd([("a", "/tmp/a.fmu", {}), ("b", "/tmp/b.fmu", {}), ("c", "/tmp/c.fmu", {})],
+                                      [("a.y", "b.u"), ("a.y", "c.u")], 1_000_000, 1.0))
+    q = "{" + ssp.NS["ssd"] + "}"
+    connectors = {c.get("name"): [k.get("name") for k in c.iter(q + "Connector")] for c in xml.iter(q + "Component")}
+    assert connectors == {"a": ["y"], "b": ["u"], "c": ["u"]}
+    assert len(list(xml.iter(q + "Connection"))) == 2
+
+
 def test_archive_fixed_step_reads_libcosims_annotation_and_nothing_else(tmp_path):
     """The step libcosim reads from the OSP annotation of the default experiment (seconds
     truncated to whole ns, as write_ssp writes them half a nanosecond above; the last algorithm

@@ -26,8 +26,9 @@ from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
 from fmpy.validation import validate_fmu
+from test_native_table import _resealed
 
-from gearmodel import dynamics3d as d3
+from gearmodel import dynamics3d as d3, native_table
 from gearmodel.dynamics3d.fmu_build import build_native_3d, build_pythonfmu_3d
 from gearmodel.dynamics3d import table_file
 from gearmodel.dynamics3d.table_file import load_native_table_3d, load_table_3d
@@ -152,14 +153,6 @@ def test_both_backends_validate_and_carry_the_contract(native3d, python3d):
 
 
 # ---------------------------------------------------------------------------- the table file
-def _resealed(raw: bytes, at: int, fmt: str, value) -> bytes:
-    """``raw`` with the field at ``at`` set to ``value`` and its SHA-256 recomputed."""
-    data = bytearray(raw)
-    struct.pack_into(fmt, data, at, value)
-    data[-32:] = hashlib.sha256(bytes(data[:-32])).digest()
-    return bytes(data)
-
-
 def test_native_fmu_carries_one_3d_table_and_python_rebuilds_it_bit_for_bit(native3d, python3d, tmp_path):
     """The native FMU's only copy of the table is resources/mesh_table_3d.bin; rebuilt from it,
     the table is the pythonfmu FMU's .npz table array for array, bit for bit, with the build's
@@ -199,9 +192,9 @@ def test_damaged_or_foreign_3d_tables_are_refused_by_both_readers(native3d, tmp_
         (bytes(flipped), "does not match its SHA-256"),              # a byte changed, the seal not
         (b"GMTAB3D1" + raw[8:], "not a gearmodel native 3-D mesh table"),   # the former layout
         (_resealed(raw, 8, "<I", 1), "outside the format's ranges"),            # one phase
-        (_resealed(raw, 16, "<I", table_file.MAX_HEADER + 1), "outside the format's ranges"),
+        (_resealed(raw, 16, "<I", native_table.MAX_HEADER + 1), "outside the format's ranges"),
         (_resealed(raw, 16, "<I", 3), "expected"),                    # another header length
-        (_resealed(raw, at, "<d", 32.0), r"binary scalars \['z1'\]"),   # not the header's z1
+        (_resealed(raw, at, "<d", 32.0), r"binary gear scalars \['z1'\]"),   # not the header's z1
         (_resealed(raw, at + 8 * 9, "<d", 1.0), "corrupt: content hash"),   # an array value
     ]
     # forged headers, the file resealed: fields missing, nesting beyond the JSON parser's depth

@@ -39,13 +39,12 @@ import pytest
 from test_native_table import _resealed   # a table file with one field changed and its SHA-256 resealed
 
 from gearmodel import native_table
-from gearmodel.fmu_native import find_compiler
+from gearmodel.fmu_native import NATIVE_DIR, find_compiler
 
 NATIVE_TESTS = Path(__file__).resolve().parent / "native"
 CONFORMANCE_C = NATIVE_TESTS / "conformance.c"
 HOST_C = NATIVE_TESTS / "host.c"
 TABLE_READER_C = NATIVE_TESTS / "table_reader.c"
-NATIVE_SRC = NATIVE_TESTS.parent.parent / "fmu_src" / "native"
 MODELS = ("HelicalGearPair", "InductionMotor", "TorsionalSpringDamper", "InertiaLoad")
 COMPONENTS = MODELS[1:]
 
@@ -141,7 +140,7 @@ def _conformance_cmd(cc, fmu_dir: Path, exe: Path) -> list:
     """The driver (its headers from fmu_src/native, the FMU's sources' origin) and the FMU's
     shipped source."""
     src = fmu_dir / "sources"
-    return [*cc, *STRICT, *SANITIZE, "-pthread", "-I", str(NATIVE_SRC), str(CONFORMANCE_C),
+    return [*cc, *STRICT, *SANITIZE, "-pthread", "-I", str(NATIVE_DIR), str(CONFORMANCE_C),
             *(str(src / f) for f in source_files(fmu_dir)), "-lm", "-o", str(exe)]
 
 
@@ -349,7 +348,7 @@ def _table_reader(cc, data: bytes, tmp_path: Path, env: dict):
     (tmp_path / "mesh_table.bin").write_bytes(data)
     exe = tmp_path / "table_reader"
     build = _run([*cc, *STRICT, *SANITIZE, f'-DTABLE_SHA256="{hashlib.sha256(data[:-32]).hexdigest()}"',
-                  "-I", NATIVE_SRC, TABLE_READER_C, NATIVE_SRC / "gear_table.c", NATIVE_SRC / "sha256.c", "-lm",
+                  "-I", NATIVE_DIR, TABLE_READER_C, NATIVE_DIR / "gear_table.c", NATIVE_DIR / "sha256.c", "-lm",
                   "-o", exe], timeout=120)
     assert build.returncode == 0 and not WARNING.search(build.stderr), _show(build)
     run = _run([exe, tmp_path], timeout=60, env=env)
@@ -424,7 +423,7 @@ def test_sha256_both_paths_equal_hashlib(cc, work, sanitizer_env):
     table. Exact (a digest). Built strict and under the sanitizers."""
     import hashlib
 
-    src = NATIVE_SRC
+    src = NATIVE_DIR
     exe = work / "sha256_check"
     proc = _run([*cc, *STRICT, "-Werror", *SANITIZE, "-I", str(src), str(NATIVE_TESTS / "sha256_check.c"),
                  str(src / "sha256.c"), "-o", str(exe)], timeout=120)

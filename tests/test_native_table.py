@@ -117,6 +117,40 @@ def test_damaged_or_foreign_files_are_refused(table):
         nt.table_from_native_bytes(forged)
 
 
+def test_a_negative_zero_in_the_binary_scalars_is_refused(table):
+    """The C reader takes the binary scalars' bits: a -0.0 where the header has 0.0 is a
+    different file, refused as a forged scalar (the comparison is by bytes, not by value)."""
+    zero = dataclasses.replace(table, scalars={**table.scalars, "coast_phase_offset": 0.0})
+    raw = nt.native_table_bytes(zero)
+    _assert_same(nt.table_from_native_bytes(raw), zero)
+    at = nt.SCALARS_OFFSET + 8 * nt.SCALARS.index("coast_phase_offset")
+    with pytest.raises(ValueError, match=r"binary gear scalars \['coast_phase_offset'\]"):
+        nt.table_from_native_bytes(_resealed(raw, at, "<d", -0.0))
+
+
+def test_table_files_larger_than_any_table_are_refused_before_reading(table, tmp_path, monkeypatch):
+    """The readers look at a file's (or an FMU member's) size before they read it: above
+    MAX_TABLE_BYTES it is refused with its size named (the bound lowered here to the size of
+    a real table file less one byte)."""
+    from gearmodel import mesh_table
+
+    raw = nt.native_table_bytes(table)
+    path = tmp_path / "resources" / nt.TABLE_FILE
+    path.parent.mkdir()
+    path.write_bytes(raw)
+    with zipfile.ZipFile(tmp_path / "t.fmu", "w") as zf:
+        zf.write(path, f"resources/{nt.TABLE_FILE}")
+    assert nt.resource_reader(tmp_path)(nt.TABLE_FILE) == raw
+    monkeypatch.setattr(mesh_table, "MAX_TABLE_BYTES", len(raw) - 1)
+    monkeypatch.setattr(nt, "MAX_TABLE_BYTES", len(raw) - 1)
+    with pytest.raises(ValueError, match=f"has {len(raw)} bytes"):
+        mesh_table.read_table_file(path, "mesh table")
+    with pytest.raises(ValueError, match=f"has {len(raw)} bytes"):
+        nt.resource_reader(tmp_path)(nt.TABLE_FILE)
+    with zipfile.ZipFile(tmp_path / "t.fmu") as zf, pytest.raises(ValueError, match=f"has {len(raw)} bytes"):
+        nt.resource_reader(zf)(nt.TABLE_FILE)
+
+
 def test_native_fmu_carries_one_table_that_both_readers_take(native_fmu):
     """The native FMU ships resources/mesh_table.bin alone (no .npz copy); the Python readers'
     fmu_table rebuilds from it the table whose content hash the build recorded."""

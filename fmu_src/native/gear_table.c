@@ -17,17 +17,17 @@
 /* f64 scalars of the header and (n_mu, n_phase) rows of the table: drive k, fric_n, fric_l1,
  * fric_l2 (always stored), the same of the coast flanks (stored if flags has HAS_COAST_ROWS,
  * else the mirror of the drive rows: the same k, the friction factors negated), the no-load
- * errors of both (stored if flags has HAS_NO_LOAD_TE, else 0); N_ROWS in memory. The Python
+ * errors of both (stored if flags has HAS_NO_LOAD_TE, else 0); GEAR_TABLE_ROWS in memory. The Python
  * readers' part: ste (and ste_coast with the coast rows), a phase row (contact_length) and
  * the JSON header. */
 #define N_SCALARS 8
-#define N_ROWS 10
 #define MAX_HEADER_LEN (1ul << 20)
 /* the largest no-load error [m]: 1 m, beyond any flank modification (MicroGeometry allows 1 mm
  * per amount) and finite */
 #define MAX_NO_LOAD_ERROR 1.0
 #define MAX_PHASE 65536
 #define MAX_MU 1024
+#define MAX_GRID 4000000ul
 #define PI 3.14159265358979323846
 
 static int read_file(const char *path, const ModelAllocator *al, unsigned char **data, size_t *size, char *msg,
@@ -44,7 +44,7 @@ static int read_file(const char *path, const ModelAllocator *al, unsigned char *
         return 1;
     }
     /* Bounded before allocating: the largest table the format allows. */
-    if ((unsigned long)n > HEADER_BYTES + 8ul * (N_SCALARS + 2ul * MAX_PHASE + MAX_MU + (N_ROWS + 2ul) * 4000000ul)
+    if ((unsigned long)n > HEADER_BYTES + 8ul * (N_SCALARS + 2ul * MAX_PHASE + MAX_MU + (GEAR_TABLE_ROWS + 2ul) * MAX_GRID)
                                + MAX_HEADER_LEN + SHA256_DIGEST) {
         fclose(f);
         snprintf(msg, len, "%s is too large (%ld bytes) to be a mesh table", path, n);
@@ -93,7 +93,7 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
     nm = le32(d + 12);
     flags = le32(d + 16);
     header_len = le32(d + 20);
-    if (np < 2 || np > MAX_PHASE || nm < 1 || nm > MAX_MU || np * nm > 4000000u) {
+    if (np < 2 || np > MAX_PHASE || nm < 1 || nm > MAX_MU || np * nm > MAX_GRID) {
         snprintf(msg, len, "%s has %lu phases and %lu friction coefficients; allowed: 2..%d and 1..%d",
                  TABLE_FILE, (unsigned long)np, (unsigned long)nm, MAX_PHASE, MAX_MU);
         return 1;
@@ -130,7 +130,7 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
     m->n_computed = sc[6];
     m->coast_phase0 = sc[7];
     /* zeroed: the no-load errors of perfect flanks, when the file does not store them */
-    m->phase = (double *)al->calloc_fn(np + nm + N_ROWS * grid, sizeof(double));
+    m->phase = (double *)al->calloc_fn(np + nm + GEAR_TABLE_ROWS * grid, sizeof(double));
     if (m->phase == NULL) {
         snprintf(msg, len, "out of memory for the mesh table");
         return 1;
@@ -160,7 +160,7 @@ static int parse_table(GearTable *m, const ModelAllocator *al, const unsigned ch
         }
     }
     if (flags & HAS_NO_LOAD_TE) memcpy(m->e0, p + at * sizeof(double), 2 * grid * sizeof(double));
-    for (i = 0; i < np + nm + N_ROWS * grid; i++)
+    for (i = 0; i < np + nm + GEAR_TABLE_ROWS * grid; i++)
         if (!isfinite(m->phase[i])) {
             snprintf(msg, len, "%s contains NaN or inf", TABLE_FILE);
             return 1;

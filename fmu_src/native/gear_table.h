@@ -20,6 +20,8 @@
 #include "model.h"
 
 #define TABLE_FILE "mesh_table.bin"
+/* The (n_mu, n_phase) rows in memory, from k to e0c below, after the phase and mu grids. */
+#define GEAR_TABLE_ROWS 10
 
 typedef struct {
     int n_phase, n_mu;

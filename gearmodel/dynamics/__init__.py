@@ -100,7 +100,7 @@ from __future__ import annotations
 # statement (the analysis module's names; not in the FMU) replaced by a comment.
 from .parameters import (N_STATE, PAPER_BEARING_DAMPING, PAPER_BEARING_STIFFNESS, PAPER_MASS, PAPER_MESH_DAMPING,
                          PAPER_POWER, PAPER_SPEED, PAPER_TORQUE, STATE_NAMES, STATE_UNITS, DynamicParameters, _check,
-                         resolve_inertias)
+                         far_end_values, far_ends_at, resolve_inertias, shaft_torque_arrays)
 from .propagator import (_B_C, _B_S2, _B_S3, _B_U, _B_U3, _B_Y, _N_BUF, _N_OUT, _PADE6, B_C, B_S2, B_S3, B_U, B_U3,
                          B_Y, N_BUF, N_INPUT, N_OUT, PreparedModel, Propagator, _as_prepared, _fused_step,
                          _make_propagator, _output_matrix, _phi_blocks, _system_matrices, as_prepared, expm, prepare)
@@ -109,8 +109,7 @@ from .mesh_law import (_input_function, _mesh_arrays, _mesh_inputs, _mesh_scalar
                        phase_interval)
 from .stepper import (FMU_STEP_INTERVALS_AS_COMPUTED, FMU_STEP_INTERVALS_SMOOTH, MAX_SUBSTEPS, advance,
                       far_end_forcing, fmu_internal_step, internal_step)
-from .statics import (far_end_values, far_ends_at, mean_load_torque, quasi_static_load, shaft_input_torque,
-                      shaft_torque_arrays, shaft_torques, static_equilibrium)
+from .statics import mean_load_torque, quasi_static_load, shaft_input_torque, shaft_torques, static_equilibrium
 from .analysis import (_integrate, _rhs_scalar, _slope, energy_balance, energy_powers, linear_matrices, load_torque,
                        modal_damping_ratios, natural_frequencies, reference_solution,
                        reference_through_contact_changes, rhs)

@@ -22,7 +22,8 @@ import numpy as np
 
 from .mesh_law import mesh_forces, mesh_scalar
 from .propagator import PreparedModel, as_prepared
-from .statics import far_end_values, shaft_torque_arrays, shaft_torques
+from .parameters import far_end_values, shaft_torque_arrays
+from .statics import shaft_torques
 
 
 def load_torque(x, T2, pm: PreparedModel, omega_ref=None):

@@ -46,6 +46,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from .parameters import shaft_torque_arrays
+
 if TYPE_CHECKING:  # annotations only: the propagator module imports this one
     from .parameters import DynamicParameters
     from .propagator import PreparedModel
@@ -352,8 +354,6 @@ def mesh_outputs(x, table, params: DynamicParameters | None = None, far_ends=Non
     f = m["F"]
     shafts = {}
     if far_ends is not None:
-        from .statics import shaft_torque_arrays  # here: statics imports this module (via propagator)
-
         shafts = dict(zip(("tau_in", "tau_out"), shaft_torque_arrays(x, pm, far_ends)))
     return {**shafts,
         "F_mesh": f, "dte": m["delta"], "k_mesh": m["k_mesh"], "phase": m["phase"], "e": m["e"],

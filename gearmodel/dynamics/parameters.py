@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ import numpy as np
 from ..fmu_contract import (PAPER_BEARING_DAMPING, PAPER_BEARING_STIFFNESS, PAPER_MASS,  # noqa: F401
                             PAPER_MESH_DAMPING, PAPER_POWER, PAPER_SPEED, PAPER_TORQUE, check_range)
 from ..mesh_table import MeshTable
+
+if TYPE_CHECKING:   # the prepared model is built from these parameters
+    from .propagator import PreparedModel
 
 #: Number of state variables: q (6), qdot (6), speed-controller integrator (1).
 N_STATE = 13
@@ -228,6 +232,44 @@ def far_end_tuple(far_ends) -> tuple:
         raise ValueError(f"far_ends={far_ends!r} must be four finite numbers (phi_in [rad], w_in [rad/s], "
                          "phi_out [rad], w_out [rad/s])")
     return fe
+
+
+def far_end_values(far_ends, shape=()) -> tuple:
+    """(phi_in, w_in, phi_out, w_out) of ``far_ends`` (a sequence of four scalars or arrays, or
+    an array (..., 4); None: zeros), each broadcast to ``shape``."""
+    if far_ends is None:
+        return tuple(np.zeros(shape) for _ in range(4))
+    fe = np.asarray(far_ends, dtype=float)
+    if fe.shape[-1:] == (4,):
+        return tuple(np.broadcast_to(fe[..., i], shape) for i in range(4))
+    if fe.shape[:1] == (4,):
+        return tuple(np.broadcast_to(fe[i], shape) for i in range(4))
+    raise ValueError(f"far_ends of shape {fe.shape} must hold four values (phi_in, w_in, phi_out, w_out)")
+
+
+def far_ends_at(far_ends, tau):
+    """The far ends (N, 4) at times ``tau`` (N,) [s] after the time of ``far_ends`` = (phi_in,
+    w_in, phi_out, w_out): each angle moving at its constant speed (the far-end motion
+    :func:`gearmodel.dynamics.advance` assumes over a call)."""
+    phi_in, w_in, phi_out, w_out = (float(v) for v in far_ends)
+    tau = np.asarray(tau, dtype=float)
+    return np.stack([phi_in + w_in * tau, np.full_like(tau, w_in), phi_out + w_out * tau,
+                     np.full_like(tau, w_out)], axis=-1)
+
+
+def shaft_torque_arrays(x, pm: PreparedModel, far_ends) -> tuple:
+    """(tau_in, tau_out) [N m] along states ``x`` (..., 13) with the far ends at the same times
+    (:func:`far_end_values`): vectorised :func:`gearmodel.dynamics.shaft_torques`."""
+    x = np.asarray(x, dtype=float)
+    p = pm.params
+    phi_in, w_in, phi_out, w_out = far_end_values(far_ends, x.shape[:-1])
+    zero = np.zeros(x.shape[:-1])
+    # an absent shaft's far end is not read (as shaft_torques): 0, also for non-finite far ends
+    tau_in = p.k_shaft_in * (phi_in - x[..., 2]) + p.d_shaft_in * (w_in - x[..., 8]) \
+        if (p.k_shaft_in or p.d_shaft_in) else zero
+    tau_out = p.k_shaft_out * (x[..., 5] - phi_out) + p.d_shaft_out * (x[..., 11] - w_out) \
+        if (p.k_shaft_out or p.d_shaft_out) else zero
+    return tau_in, tau_out
 
 
 def resolve_inertias(params: DynamicParameters, table: MeshTable) -> tuple:

@@ -87,44 +87,6 @@ def shaft_torques(x, model, far_ends) -> tuple:
     return tau_in, tau_out
 
 
-def far_end_values(far_ends, shape=()) -> tuple:
-    """(phi_in, w_in, phi_out, w_out) of ``far_ends`` (a sequence of four scalars or arrays, or
-    an array (..., 4); None: zeros), each broadcast to ``shape``."""
-    if far_ends is None:
-        return tuple(np.zeros(shape) for _ in range(4))
-    fe = np.asarray(far_ends, dtype=float)
-    if fe.shape[-1:] == (4,):
-        return tuple(np.broadcast_to(fe[..., i], shape) for i in range(4))
-    if fe.shape[:1] == (4,):
-        return tuple(np.broadcast_to(fe[i], shape) for i in range(4))
-    raise ValueError(f"far_ends of shape {fe.shape} must hold four values (phi_in, w_in, phi_out, w_out)")
-
-
-def far_ends_at(far_ends, tau):
-    """The far ends (N, 4) at times ``tau`` (N,) [s] after the time of ``far_ends`` = (phi_in,
-    w_in, phi_out, w_out): each angle moving at its constant speed (the far-end motion
-    :func:`gearmodel.dynamics.advance` assumes over a call)."""
-    phi_in, w_in, phi_out, w_out = (float(v) for v in far_ends)
-    tau = np.asarray(tau, dtype=float)
-    return np.stack([phi_in + w_in * tau, np.full_like(tau, w_in), phi_out + w_out * tau,
-                     np.full_like(tau, w_out)], axis=-1)
-
-
-def shaft_torque_arrays(x, pm: PreparedModel, far_ends) -> tuple:
-    """(tau_in, tau_out) [N m] along states ``x`` (..., 13) with the far ends at the same times
-    (:func:`far_end_values`): vectorised :func:`gearmodel.dynamics.shaft_torques`."""
-    x = np.asarray(x, dtype=float)
-    p = pm.params
-    phi_in, w_in, phi_out, w_out = far_end_values(far_ends, x.shape[:-1])
-    zero = np.zeros(x.shape[:-1])
-    # an absent shaft's far end is not read (as shaft_torques): 0, also for non-finite far ends
-    tau_in = p.k_shaft_in * (phi_in - x[..., 2]) + p.d_shaft_in * (w_in - x[..., 8]) \
-        if (p.k_shaft_in or p.d_shaft_in) else zero
-    tau_out = p.k_shaft_out * (x[..., 5] - phi_out) + p.d_shaft_out * (x[..., 11] - w_out) \
-        if (p.k_shaft_out or p.d_shaft_out) else zero
-    return tau_in, tau_out
-
-
 def static_equilibrium(table, params=None, T1=None, omega1=None, theta1=0.0, far_ends=None) -> np.ndarray:
     """State x0 (13,) of quasi-static equilibrium at pinion angle ``theta1`` [rad].
 

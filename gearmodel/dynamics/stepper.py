@@ -91,7 +91,7 @@ def internal_step(pm: PreparedModel, dt: float, max_step: float | None = None) -
 #: used as computed. With 1 ms communication steps and a prescribed load torque, the DTE
 #: error against the DOP853 reference then stays below 0.1 % of the DTE fluctuation RMS at
 #: every speed within +-10 % of the nominal one: 0.046 % worst (resampled, 40 sub-steps per
-#: ms for the paper case) and 0.083 % (as computed, 60 per ms). Two intervals as computed give
+#: ms for the paper case) and 0.081 % (as computed, 60 per ms). Two intervals as computed give
 #: 1.15 %: the sub-step rate folds the harmonics of the piecewise-linear table's slope jumps
 #: onto the lightly damped mesh mode (benchmarks/study_internal_step.py, study_smooth_table.py).
 FMU_STEP_INTERVALS_SMOOTH = 1.0

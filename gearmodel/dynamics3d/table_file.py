@@ -19,7 +19,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 import struct
 import zipfile
 
@@ -29,10 +28,10 @@ from ..mesh_table import content_hash_of, parse_table_header, read_table_file, v
 from .table3d import GRID_ARRAYS, MeshTable3D
 
 NATIVE_MAGIC = b"GMTAB3D2"
-#: Bytes before the scalars (magic and three u32), and the largest JSON header the format allows.
+#: Bytes before the scalars (magic and three u32); the bounds are those of the 6-DOF native
+#: table (:mod:`gearmodel.native_table`, imported by the native functions below only: the
+#: pythonfmu FMU, which bundles this module, reads the .npz).
 NATIVE_SCALARS_OFFSET = 20
-MAX_HEADER = 1 << 20
-_DIGEST = 32
 #: The scalars the native unit reads, in this order.
 NATIVE_SCALARS = ("z1", "base_radius1", "base_radius2", "base_helix_angle", "path_length", "torque_nominal",
                   "face_width")
@@ -66,14 +65,12 @@ def save_table_3d(table: MeshTable3D, path) -> str:
 def load_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
     """Read a table written by :func:`save_table_3d`. ValueError for a file that is not
     one, is corrupt (hash mismatch) or whose hash differs from ``expected_hash``."""
-    path = os.fspath(path)
+    path, raw = read_table_file(path, "3-D mesh table")
     try:
-        with open(path, "rb") as fh:
-            raw = fh.read()
         with np.load(io.BytesIO(raw), allow_pickle=False) as z:
             data = {k: np.array(z[k]) for k in z.files}
         meta = bytes(data.pop("meta"))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+    except (ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise ValueError(f"3-D mesh table {path!r} cannot be read: {exc}") from None
     header = parse_table_header(meta, f"3-D mesh table {path!r}")
     if header.get("format") != FORMAT:
@@ -87,6 +84,7 @@ def load_table_3d(path, expected_hash: str | None = None) -> MeshTable3D:
 
 def native_table_bytes_3d(table: MeshTable3D) -> bytes:
     """``table`` in the native layout (module docstring), its SHA-256 appended."""
+    from ..native_table import MAX_HEADER
     header = _header(table)
     header["content_hash"] = content_hash_of(header, _arrays(table))
     meta = json.dumps(header, sort_keys=True, separators=(",", ":")).encode()
@@ -112,32 +110,23 @@ def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
     written one); ``ValueError`` for another format, a wrong size, a SHA-256 mismatch
     (damaged), a content hash that differs from the header's or from ``expected_hash``, or
     binary scalars that are not the header's."""
+    from ..native_table import _DIGEST, RANGES, array_reader, check_scalars, check_sealed, grid_in_range
     raw = bytes(raw)
     if len(raw) < NATIVE_SCALARS_OFFSET + _DIGEST or raw[:8] != NATIVE_MAGIC:
         raise ValueError(f"3-D mesh table {source!r} is not a gearmodel native 3-D mesh table "
                          f"(format {NATIVE_MAGIC.decode()})")
     n_phase, n_mu, header_len = struct.unpack_from("<III", raw, 8)
-    if not (2 <= n_phase <= 65536 and 1 <= n_mu <= 1024 and n_phase * n_mu <= 4_000_000) or header_len > MAX_HEADER:
+    if not grid_in_range(n_phase, n_mu, header_len):
         raise ValueError(f"3-D mesh table {source!r}: n_phase={n_phase}, n_mu={n_mu}, header_len={header_len} are "
-                         "outside the format's ranges (2..65536, 1..1024, at most 4e6 grid points, a header of at "
-                         f"most {MAX_HEADER} bytes)")
+                         f"outside the format's ranges ({RANGES})")
     grid = n_mu * n_phase
-    at = NATIVE_SCALARS_OFFSET + 8 * len(NATIVE_SCALARS)
-    size = at + 8 * (n_phase + n_mu + len(GRID_ARRAYS) * grid) + header_len + _DIGEST
-    if len(raw) != size:
-        raise ValueError(f"3-D mesh table {source!r} has {len(raw)} bytes, expected {size} (truncated or damaged)")
-    if hashlib.sha256(raw[:-_DIGEST]).digest() != raw[-_DIGEST:]:
-        raise ValueError(f"3-D mesh table {source!r} does not match its SHA-256 (damaged)")
-
-    def take(count):
-        nonlocal at
-        a = np.frombuffer(raw, dtype="<f8", count=count, offset=at).astype(float)
-        at += 8 * count
-        return a
-
-    data = {"phase": take(n_phase), "mu": take(n_mu)}
-    data.update({name: take(grid).reshape(n_mu, n_phase) for name in GRID_ARRAYS})
-    header = parse_table_header(raw[at:at + header_len], f"3-D mesh table {source!r}")
+    size = NATIVE_SCALARS_OFFSET + 8 * (len(NATIVE_SCALARS) + n_phase + n_mu + len(GRID_ARRAYS) * grid) \
+        + header_len + _DIGEST
+    check_sealed(raw, size, f"3-D mesh table {source!r}")
+    take = array_reader(raw, NATIVE_SCALARS_OFFSET + 8 * len(NATIVE_SCALARS))
+    data = {"phase": take(n_phase, (n_phase,)), "mu": take(n_mu, (n_mu,))}
+    data.update({name: take(grid, (n_mu, n_phase)) for name in GRID_ARRAYS})
+    header = parse_table_header(raw[take.at:take.at + header_len], f"3-D mesh table {source!r}")
     if header.get("format") != FORMAT:
         raise ValueError(f"3-D mesh table {source!r} has a corrupt header: not a {FORMAT} header")
     stored = header.pop("content_hash", None)
@@ -148,10 +137,7 @@ def table_from_native_bytes_3d(raw: bytes, source: str = "mesh_table_3d.bin",
         written = _native_scalars(table)
     except (KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"3-D mesh table {source!r}: its header lacks a number the C unit reads: {exc!r}") from None
-    bad = [k for i, k in enumerate(NATIVE_SCALARS)   # compared as bytes: -0.0 is not 0.0 to the C unit's bits
-           if raw[NATIVE_SCALARS_OFFSET + 8 * i:NATIVE_SCALARS_OFFSET + 8 * i + 8] != written[8 * i:8 * i + 8]]
-    if bad:
-        raise ValueError(f"3-D mesh table {source!r}: the binary scalars {bad} differ from the table's")
+    check_scalars(raw, NATIVE_SCALARS_OFFSET, written, NATIVE_SCALARS, f"3-D mesh table {source!r}")
     return table
 
 

@@ -34,7 +34,7 @@ int main(int argc, char **argv) {
     /* one allocation from phase on (gear_table.h): the grids, then the rows in this order */
     grid = (size_t)table.n_phase * (size_t)table.n_mu;
     sha256((const unsigned char *)table.phase,
-           ((size_t)table.n_phase + (size_t)table.n_mu + 10 * grid) * sizeof(double), digest);
+           ((size_t)table.n_phase + (size_t)table.n_mu + GEAR_TABLE_ROWS * grid) * sizeof(double), digest);
     sha256_hex(digest, hex);
     gear_table_free(&table, &alloc);
     printf("accepted %s\n", hex);
